@@ -1,0 +1,1 @@
+"""The acting half: primitive executor, inverse kinematics goals, ruckig trajectories, safety."""

@@ -1,0 +1,1 @@
+"""The closed loop: simulated operator + gaze + features + recogniser + executor + station."""

@@ -1,0 +1,1 @@
+"""Action primitive recognition: the LSTM recogniser, its training, checkpoints and inference."""
