@@ -36,3 +36,7 @@ class ActivityError(ConfigError):
 def allowed(names) -> str:
     """Formats a collection of valid names for an error message: 'a, b, c'."""
     return ", ".join(sorted(str(n) for n in names))
+
+
+class RecognitionError(GazeAutonomyError):
+    """A recogniser checkpoint, training run or prediction request is malformed or mismatched."""

@@ -68,11 +68,12 @@ def test_yawed_outline_of_a_scenario_table():
 
 
 def test_catalogue_targets_of_an_activity_are_hit_where_the_scenario_puts_them():
-    from gaze_autonomy.scene.catalogue import ACTIVITY_OBJECTS, center_of_mass_m
+    from gaze_autonomy.activity_objects import activity_objects
+    from gaze_autonomy.scene.catalogue import center_of_mass_m
     from gaze_autonomy.scene.scenario import load_scenario
 
     scenario = load_scenario("powdered_drink")
-    names = ACTIVITY_OBJECTS["powdered_drink"]
+    names = activity_objects("powdered_drink").objects
     targets = targets_from_catalogue(names, support_plane_from_scenario(scenario))
     assert targets.column_names == (*names, "table")
     placed = {p.name: p for p in scenario.objects if not p.seated_on}

@@ -4,15 +4,16 @@ from pathlib import Path
 
 import pytest
 
+from gaze_autonomy.activity_objects import activity_names, activity_objects
 from gaze_autonomy.errors import ActivityError
-from gaze_autonomy.human.activity import (
-    SUBVERBS,
-    activity_names,
-    load_activity,
-)
-from gaze_autonomy.scene.catalogue import ACTIVITY_OBJECTS
+from gaze_autonomy.human.activity import SUBVERBS, load_activity
 
-# The paper's Table 1: the manipulate subverbs of each activity.
+# The paper's Table 1: the objects and the manipulate subverbs of each activity.
+TABLE_1_OBJECTS = {
+    "powdered_drink": ("pitcher", "pitcher_lid", "mug", "spoon"),
+    "instant_coffee": ("coffee_can", "coffee_can_lid", "mug", "spoon"),
+    "cleaning_sponge": ("spray_bottle", "spray_bottle_cap", "mug", "sponge"),
+}
 TABLE_1_SUBVERBS = {
     "powdered_drink": {"open", "close", "stir", "scoop", "drop", "pour"},
     "instant_coffee": {"open", "close", "stir", "scoop", "drop"},
@@ -42,10 +43,11 @@ def write(tmp_path: Path, text: str) -> Path:
 
 
 def test_shipped_activities_are_table_1():
-    assert activity_names() == sorted(ACTIVITY_OBJECTS)
+    assert activity_names() == sorted(TABLE_1_OBJECTS)
     for name in activity_names():
         activity = load_activity(name)
-        assert tuple(activity.objects) == ACTIVITY_OBJECTS[name]
+        assert tuple(activity.objects) == TABLE_1_OBJECTS[name]
+        assert activity_objects(name).objects == TABLE_1_OBJECTS[name]
         subverbs = {p.subverb for role in ("dominant", "other") for p in activity.primitives(role)}
         assert subverbs - {""} == TABLE_1_SUBVERBS[name]
         verbs = {p.verb for p in activity.primitives("dominant")}

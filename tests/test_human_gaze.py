@@ -3,19 +3,20 @@
 import numpy as np
 import pytest
 
+from gaze_autonomy.activity_objects import activity_names
 from gaze_autonomy.gaze.camera import camera_rays_to_world, pixels_to_rays
 from gaze_autonomy.human.gaze_model import LOOKBACK_S, SACCADE_BASE_S, SACCADE_PER_DEG_S
 from gaze_autonomy.human.generator import plan_trial
 from gaze_autonomy.human.head import plan_head
 from gaze_autonomy.human.subjects import make_subject
 from gaze_autonomy.human.tracker import EYE_H_M
-from gaze_autonomy.scene.catalogue import ACTIVITY_OBJECTS, object_spec
+from gaze_autonomy.scene.catalogue import object_spec
 from gaze_autonomy.transforms import quat_rotate
 
 
 @pytest.fixture(scope="module")
 def plans():
-    return [plan_trial(name, s, 1, seed=0) for name in sorted(ACTIVITY_OBJECTS) for s in (1, 7)]
+    return [plan_trial(name, s, 1, seed=0) for name in activity_names() for s in (1, 7)]
 
 
 def angle_deg(a, b):

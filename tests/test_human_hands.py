@@ -3,13 +3,14 @@
 import numpy as np
 import pytest
 
+from gaze_autonomy.activity_objects import activity_names
 from gaze_autonomy.human.generator import plan_trial
 from gaze_autonomy.human.manipulation import inv, mul
 from gaze_autonomy.human.workspace import frame_pose
-from gaze_autonomy.scene.catalogue import ACTIVITY_OBJECTS, object_spec
+from gaze_autonomy.scene.catalogue import object_spec
 
 
-@pytest.fixture(scope="module", params=sorted(ACTIVITY_OBJECTS))
+@pytest.fixture(scope="module", params=activity_names())
 def plan(request):
     return plan_trial(request.param, subject_index=2, trial=1, seed=0)
 
@@ -95,7 +96,7 @@ def test_objects_stay_above_the_table_and_hands_move_like_hands(plan):
 def test_primitives_last_about_as_long_as_the_papers():
     durations = [
         p.label.t_end_s - p.label.t_start_s
-        for name in sorted(ACTIVITY_OBJECTS)
+        for name in activity_names()
         for s in (0, 5)
         for p in plan_trial(name, s, 1, 0).hands.primitives
     ]

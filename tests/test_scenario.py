@@ -7,6 +7,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from gaze_autonomy.activity_objects import activity_objects
 from gaze_autonomy.errors import ConfigError
 from gaze_autonomy.scene import catalogue
 from gaze_autonomy.scene.scenario import (
@@ -32,7 +33,7 @@ def test_each_scenario_holds_its_activity_objects(name):
     scenario = load_scenario(name)
     assert scenario.name == name
     assert scenario.activity == name
-    assert sorted(p.name for p in scenario.objects) == sorted(catalogue.ACTIVITY_OBJECTS[name])
+    assert sorted(p.name for p in scenario.objects) == sorted(activity_objects(name).objects)
 
 
 @pytest.mark.parametrize("name", SHIPPED)

@@ -197,7 +197,7 @@ def gaze_leads_s(
 
 def step_classes(rec: Recording, gaze_object: np.ndarray, goa_rad: np.ndarray, columns: tuple):
     """Per-gaze-step verb names and indexed target class names of the labelled steps."""
-    from gaze_autonomy.human.labels import step_labels
+    from gaze_autonomy.recording.labels import step_labels
 
     labels = step_labels(rec, rec.gaze.t_s)
     n = len(columns) - 1

@@ -13,7 +13,9 @@ for manipulate, ``subverb`` ∈ SUBVERBS. Loading replays the script hand by han
 ``move`` of an object the hand does not hold, or a reach with a full hand, is an error naming
 the file, the line, the key and the allowed values (:class:`ActivityError`).
 
-Shipped activities live in ``gaze_autonomy/human/activities/NAME.yaml``.
+Shipped activities live in ``gaze_autonomy/human/activities/NAME.yaml``
+(:data:`gaze_autonomy.activity_objects.ACTIVITIES_DIR`; that module reads their objects for
+the parts beneath ``human``).
 """
 
 import dataclasses
@@ -24,11 +26,11 @@ from pathlib import Path
 
 import yaml
 
+from gaze_autonomy.activity_objects import activity_path
 from gaze_autonomy.errors import ActivityError, allowed
+from gaze_autonomy.recording.labels import RELEASING_SUBVERBS
 from gaze_autonomy.recording.types import VERBS
-from gaze_autonomy.shipped_files import shipped_names, shipped_yaml_path
 
-ACTIVITIES_DIR = Path(__file__).resolve().parent / "activities"
 ROLES = ("dominant", "other")
 SUBVERBS = (
     "open",
@@ -43,8 +45,6 @@ SUBVERBS = (
     "insert",
     "spray",
 )
-# Subverbs after which the hand lets go: the lid or cap stays on its container.
-RELEASING_SUBVERBS = ("close", "screw")
 # Subverbs whose held object must be a container (it needs a `contents` frame to pour from).
 CONTAINER_SUBVERBS = ("pour",)
 
@@ -102,16 +102,6 @@ class Activity:
     def primitives(self, role: str) -> list[Primitive]:
         """The primitives one role performs, in order."""
         return [p for step in self.steps() if (p := getattr(step, role)) is not None]
-
-
-def activity_names() -> list[str]:
-    """The activities shipped with the package."""
-    return shipped_names(ACTIVITIES_DIR)
-
-
-def activity_path(name_or_path: str | Path) -> Path:
-    """The YAML file of a shipped activity name, or the given path if it is a file."""
-    return shipped_yaml_path(name_or_path, ACTIVITIES_DIR, "activity", ActivityError)
 
 
 def load_activity(name_or_path: str | Path) -> Activity:

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gaze_autonomy.human.activity import Activity, activity_names, load_activity
+from gaze_autonomy.activity_objects import activity_names
+from gaze_autonomy.human.activity import Activity, load_activity
 from gaze_autonomy.human.gaze_model import (
     EyeEvents,
     FixationPlan,

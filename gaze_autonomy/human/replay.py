@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gaze_autonomy.human.labels import step_labels
 from gaze_autonomy.recording.io import read_recording
+from gaze_autonomy.recording.labels import step_labels
 from gaze_autonomy.viz.camera import set_workspace_camera
 
 FRAMES_PER_SECOND = 30.0

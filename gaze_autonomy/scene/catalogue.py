@@ -38,13 +38,6 @@ OBJECT_NAMES: tuple[str, ...] = (
     "sponge",
 )
 
-# The paper's Table 1: the activity-relevant objects of each activity.
-ACTIVITY_OBJECTS: dict[str, tuple[str, ...]] = {
-    "powdered_drink": ("pitcher", "pitcher_lid", "mug", "spoon"),
-    "instant_coffee": ("coffee_can", "coffee_can_lid", "mug", "spoon"),
-    "cleaning_sponge": ("spray_bottle", "spray_bottle_cap", "mug", "sponge"),
-}
-
 # Table (support surface): the model frame is at the centre of the top surface.
 TABLE_TOP_SIZE_M: tuple[float, float, float] = (1.2, 0.8, 0.03)
 TABLE_HEIGHT_M = 0.75

@@ -218,8 +218,9 @@ def _check_node(node, expected, key: str, source: str) -> None:
 
 def validate_scenario(scenario: Scenario, source: str = "<scenario>") -> None:
     """Checks names and shapes; raises ConfigError naming the key and the allowed values."""
+    from gaze_autonomy.activity_objects import shipped_activity_objects
     from gaze_autonomy.scene.arm import GEN3_POSITION_LIMITS_RAD
-    from gaze_autonomy.scene.catalogue import ACTIVITY_OBJECTS, OBJECT_NAMES, object_spec
+    from gaze_autonomy.scene.catalogue import OBJECT_NAMES, object_spec
 
     def fail(key: str, message: str):
         raise ConfigError(f"scenario '{source}': {key} {message}")
@@ -238,10 +239,11 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>") -> None:
 
     if not scenario.name:
         fail("name", "is empty; give the scenario a name")
-    if scenario.activity and scenario.activity not in ACTIVITY_OBJECTS:
+    activity_objects = shipped_activity_objects()
+    if scenario.activity and scenario.activity not in activity_objects:
         fail(
             "activity",
-            f"'{scenario.activity}' is not a known activity; known: {allowed(ACTIVITY_OBJECTS)}",
+            f"'{scenario.activity}' is not a known activity; known: {allowed(activity_objects)}",
         )
     if len(scenario.q_home_rad) != 7:
         fail("q_home_rad", f"has {len(scenario.q_home_rad)} values; expected 7 (rad)")
@@ -321,12 +323,12 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>") -> None:
             fail(f"objects[{i}].pose", f"is given, but '{placement.name}' is seated_on "
                  f"'{placement.seated_on}', which sets its pose; remove one of the two")
     if scenario.activity:
-        missing = set(ACTIVITY_OBJECTS[scenario.activity]) - seen
+        missing = set(activity_objects[scenario.activity]) - seen
         if missing:
             fail(
                 "objects",
                 f"lack {allowed(missing)}; activity '{scenario.activity}' uses "
-                f"{allowed(ACTIVITY_OBJECTS[scenario.activity])}",
+                f"{allowed(activity_objects[scenario.activity])}",
             )
 
 

@@ -12,6 +12,9 @@ import numpy as np
 from gaze_autonomy.errors import RecordingError, allowed
 from gaze_autonomy.recording.types import HANDS, LabelSegment, Recording
 
+# Manipulate subverbs after which the hand lets go: the lid or cap stays on its container.
+RELEASING_SUBVERBS = ("close", "screw")
+
 
 @dataclass
 class StepLabels:

@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gaze_autonomy.human.labels import label_steps
+from gaze_autonomy.recording.labels import label_steps
 from gaze_autonomy.recording.types import LabelSegment
 
 

@@ -1,0 +1,135 @@
+"""What the recogniser's input holds: feature groups, window length, object slots.
+
+The paper's per-step vector (Figure 2B) holds, for each of the n activity objects (indexed
+Object 1 … n by gaze frequency) and the support surface, five values: the gaze object,
+left-hand object and right-hand object one-hots, GOA and GOAS: 5 × (n + 1) = 25 for n = 4.
+The output has fewer object slots than the input: the paper's 16 classes are 4 verbs ×
+{Object 1, 2, 3, support surface}; "Object 4 was excluded from the model output since its
+usage accounted for <1 % of the entire dataset". So two numbers, not one:
+
+- ``n_feature_objects`` (default 4, the n of all three of the paper's activities): input
+  slots. An activity with more objects keeps its n_feature_objects most-looked-at ones in the
+  features; one with fewer fills the empty slots with "absent" (one-hots 0, GOA π, GOAS 0).
+  Fixing it in the config, not taking it from each activity, is what lets one network be
+  tested across activities (the paper's inter-activity results) and on new activity files.
+- ``n_target_slots`` (default 3): output slots; a step whose target is Object k > 3 carries
+  no class and is left out of training and scoring, as the paper does.
+
+Blocks of the per-step vector are feature-major: all GO one-hots (slots Object 1 … n, then
+the support surface), then the left-hand one-hots, the right-hand one-hots, GOA, GOAS — each
+block only when its group is selected (HO selects both hand blocks).
+"""
+
+from dataclasses import asdict, dataclass, field
+
+from gaze_autonomy.errors import ConfigError, allowed
+from gaze_autonomy.features.indexing import WINDOW_STEPS
+
+FEATURE_GROUPS = ("HO", "GO", "GOA", "GOAS")
+# Channels of the per-step vector, in block order, and the group each belongs to.
+CHANNELS = ("GO", "LHO", "RHO", "GOA", "GOAS")
+CHANNEL_GROUP = {"GO": "GO", "LHO": "HO", "RHO": "HO", "GOA": "GOA", "GOAS": "GOAS"}
+VERB_CLASSES = ("reach", "move", "set_down", "manipulate")
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """The recogniser's input; stored in a model's card and checked against what is asked."""
+
+    features: tuple[str, ...] = FEATURE_GROUPS
+    # w: the window t_{i-w} … t_{i-1} (steps at the gaze rate; 75 = 1.25 s at 60 Hz).
+    window_steps: int = WINDOW_STEPS
+    # n: object slots of the input (Object 1 … n; the support surface has its own slot).
+    n_feature_objects: int = 4
+    # Object slots of the output classes (Object 1 … 3, then the support surface).
+    n_target_slots: int = 3
+    # A window whose steps are less than this share valid (gaze ray) carries no prediction.
+    min_valid_fraction: float = 0.5
+    channels: tuple[str, ...] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "features", tuple(self.features))
+        self.validate()
+        object.__setattr__(
+            self, "channels", tuple(c for c in CHANNELS if CHANNEL_GROUP[c] in self.features)
+        )
+
+    def validate(self) -> None:
+        """Raises ConfigError naming the field and what is allowed."""
+        unknown = [f for f in self.features if f not in FEATURE_GROUPS]
+        if unknown or not self.features or len(set(self.features)) != len(self.features):
+            raise ConfigError(
+                f"features {list(self.features)}: expected a non-empty set of "
+                f"{allowed(FEATURE_GROUPS)} without repeats"
+            )
+        for key, low in (("window_steps", 1), ("n_feature_objects", 1), ("n_target_slots", 1)):
+            value = getattr(self, key)
+            if not isinstance(value, int) or isinstance(value, bool) or value < low:
+                raise ConfigError(
+                    f"feature config {key} is {value!r}; expected an integer >= {low}"
+                )
+        if self.n_target_slots > self.n_feature_objects:
+            raise ConfigError(
+                f"feature config n_target_slots ({self.n_target_slots}) exceeds "
+                f"n_feature_objects ({self.n_feature_objects}); a target slot needs an input slot"
+            )
+        if not 0.0 < self.min_valid_fraction <= 1.0:
+            raise ConfigError(
+                f"feature config min_valid_fraction is {self.min_valid_fraction}; "
+                "expected in (0, 1]"
+            )
+
+    @property
+    def n_slots(self) -> int:
+        """Columns per channel block: the object slots and the support surface."""
+        return self.n_feature_objects + 1
+
+    @property
+    def n_features(self) -> int:
+        """F, the length of the per-step vector."""
+        return len(self.channels) * self.n_slots
+
+    @property
+    def target_names(self) -> tuple[str, ...]:
+        """The target classes: object_1 … object_k, support_surface."""
+        return tuple(f"object_{k + 1}" for k in range(self.n_target_slots)) + ("support_surface",)
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        """The verb × target pair classes, verb-major (the paper's eq. 3): 'reach:object_1' …"""
+        return tuple(f"{v}:{t}" for v in VERB_CLASSES for t in self.target_names)
+
+    def feature_names(self) -> tuple[str, ...]:
+        """Names of the F features: 'GO:object_1', …, 'GOAS:support_surface'."""
+        slots = [f"object_{k + 1}" for k in range(self.n_feature_objects)] + ["support_surface"]
+        return tuple(f"{c}:{s}" for c in self.channels for s in slots)
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d.pop("channels")
+        d["features"] = list(self.features)
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict, where: str = "feature config") -> "FeatureConfig":
+        known = {"features", "window_steps", "n_feature_objects", "n_target_slots",
+                 "min_valid_fraction"}
+        if not isinstance(d, dict) or set(d) - known:
+            raise ConfigError(f"{where}: expected keys {allowed(known)}; got {d!r}")
+        try:
+            return cls(**d)
+        except TypeError as e:
+            raise ConfigError(f"{where}: {e}") from None
+
+
+def parse_features(spec: str) -> tuple[str, ...]:
+    """Feature groups from the command line: 'all' or e.g. 'HO,GOA,GOAS' (any order, any case)."""
+    if spec.strip().lower() == "all":
+        return FEATURE_GROUPS
+    names = [s.strip().upper() for s in spec.replace("+", ",").split(",") if s.strip()]
+    unknown = [n for n in names if n not in FEATURE_GROUPS]
+    if unknown or not names:
+        raise ConfigError(
+            f"--features '{spec}': expected 'all' or a comma list of {allowed(FEATURE_GROUPS)}"
+        )
+    return tuple(g for g in FEATURE_GROUPS if g in names)

@@ -1,0 +1,69 @@
+"""The paper's recogniser network: one LSTM (64), three dense layers (30), a 16-way softmax.
+
+minGPT-style: a config dataclass, ``forward(x, targets=None) -> (logits, loss)``, shapes in
+the comments. The input normalisation (fitted on the training windows) and the mask of the
+classes seen in training live in the module as buffers, so a checkpoint is self-contained and
+a caller feeds raw windows. Classes never seen in training get logit −∞ (probability 0):
+the paper's "verb-TO pairs that never occur during the training process … can be easily
+eliminated".
+"""
+
+import random
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+@dataclass(frozen=True)
+class RecogniserConfig:
+    """Network shape (the paper's: LSTM 64, three dense 30, dropout 0.3)."""
+
+    n_features: int = 25
+    n_classes: int = 16
+    lstm_hidden: int = 64
+    dense: int = 30
+    n_dense: int = 3
+    dropout: float = 0.3
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def set_seed(seed: int) -> None:
+    """Seeds Python, numpy and torch (CPU) for a reproducible run."""
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+
+
+class Recogniser(nn.Module):
+    """LSTM → dense × n_dense → logits over the verb × target pairs."""
+
+    def __init__(self, config: RecogniserConfig):
+        super().__init__()
+        self.config = config
+        self.lstm = nn.LSTM(config.n_features, config.lstm_hidden, batch_first=True)
+        sizes = [config.lstm_hidden] + [config.dense] * config.n_dense
+        self.dense = nn.ModuleList(nn.Linear(a, b) for a, b in zip(sizes, sizes[1:], strict=False))
+        self.head = nn.Linear(sizes[-1], config.n_classes)
+        self.drop = nn.Dropout(config.dropout)
+        self.register_buffer("feature_mean", torch.zeros(config.n_features))
+        self.register_buffer("feature_std", torch.ones(config.n_features))
+        self.register_buffer("class_mask", torch.ones(config.n_classes, dtype=torch.bool))
+
+    def forward(self, x: torch.Tensor, targets: torch.Tensor | None = None, weight=None):
+        """x (B, w, F) raw windows; targets (B,) pair classes → logits (B, C), loss or None."""
+        z = (x - self.feature_mean) / self.feature_std  # (B, w, F)
+        _, (h, _) = self.lstm(z)  # h (1, B, H): the state after t_{i-1}
+        y = self.drop(h[-1])  # (B, H)
+        for layer in self.dense:
+            y = self.drop(F.relu(layer(y)))  # (B, dense)
+        logits = self.head(y).masked_fill(~self.class_mask, float("-inf"))  # (B, C)
+        loss = None if targets is None else F.cross_entropy(logits, targets, weight=weight)
+        return logits, loss
+
+    def n_params(self) -> int:
+        return sum(p.numel() for p in self.parameters())

@@ -1,0 +1,423 @@
+"""Training the recogniser on windows, and its checkpoint (safetensors weights + a JSON card).
+
+The paper's recipe: Adam, batch 128, 20 epochs, dropout 0.3, cross-entropy weighted by class
+(each seen class weighted by N / (n_seen · n_class), so every class counts alike), pair
+classes never seen in training excluded (masked out of the softmax). The input normalisation
+(per-feature mean and standard deviation) is fitted on the training windows only.
+
+Speed: one torch thread per process (two processes on two cores beat one process with two
+threads for this small network), batches gathered from the per-step arrays with one numpy
+fancy-index each (no per-window Python), a single pre-shuffled permutation per epoch.
+
+A run folder holds ``model.safetensors`` (parameters only: nothing executes on load),
+``card.json`` (feature config, classes, normalisation, class mask, training config, data
+fingerprint, metrics, loss history, package version, the command, the weights' sha256) and
+``loss.png``. :func:`load_run` checks the card's format and keys, the weights' hash and
+shapes, and — when asked — the feature config and activities, and says what differs.
+"""
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gaze_autonomy import __version__
+from gaze_autonomy.errors import ConfigError, RecognitionError, allowed
+from gaze_autonomy.features.config import FeatureConfig
+from gaze_autonomy.features.dataset import WindowSet
+from gaze_autonomy.io_atomic import atomic_directory, write_text_atomic
+from gaze_autonomy.recognition.inference import marginals
+
+CARD_FORMAT = "gaze-autonomy/recogniser@1"
+CARD_FILE = "card.json"
+WEIGHTS_FILE = "model.safetensors"
+LOSS_PLOT_FILE = "loss.png"
+NORM_SAMPLE_WINDOWS = 20000
+PREDICT_BATCH = 2048
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How to train (defaults: the paper's recipe)."""
+
+    epochs: int = 20
+    batch_size: int = 128
+    lr: float = 1e-3  # Keras' Adam default, which the paper used
+    seed: int = 0
+    dropout: float = 0.3
+    lstm_hidden: int = 64
+    dense: int = 30
+    n_dense: int = 3
+    threads: int = 1
+
+    def validate(self) -> None:
+        for key in ("epochs", "batch_size", "lstm_hidden", "dense", "n_dense", "threads"):
+            value = getattr(self, key)
+            if not isinstance(value, int) or value < 1:
+                raise ConfigError(f"train config {key} is {value!r}; expected an integer >= 1")
+        if not self.lr > 0:
+            raise ConfigError(f"train config lr is {self.lr}; expected > 0")
+        if not 0 <= self.dropout < 1:
+            raise ConfigError(f"train config dropout is {self.dropout}; expected in [0, 1)")
+
+
+@dataclass
+class TrainedRecogniser:
+    """A trained network with everything needed to use it and to say where it came from."""
+
+    model: object  # recognition.model.Recogniser
+    feature_config: FeatureConfig
+    train_config: TrainConfig
+    activities: tuple[str, ...] = ()
+    data_fingerprint: str = ""
+    n_windows: int = 0
+    history: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def class_names(self) -> tuple[str, ...]:
+        return self.feature_config.class_names
+
+    def predict_proba(self, X: np.ndarray, batch: int = PREDICT_BATCH) -> np.ndarray:
+        """(N, C) float32 pair probabilities of raw windows X (N, w, F)."""
+        import torch
+
+        X = np.asarray(X, dtype=np.float32)
+        _check_windows(X, self.feature_config)
+        self.model.eval()
+        out = []
+        with torch.inference_mode():
+            for s in range(0, len(X), batch):
+                logits, _ = self.model(torch.from_numpy(np.ascontiguousarray(X[s : s + batch])))
+                out.append(torch.softmax(logits, dim=-1).numpy())
+        n_classes = len(self.class_names)
+        return np.concatenate(out) if out else np.zeros((0, n_classes), np.float32)
+
+    def predict_windows(self, windows: WindowSet, batch: int = PREDICT_BATCH) -> np.ndarray:
+        """(N, C) pair probabilities of a WindowSet, gathered batch by batch."""
+        _check_same_config(windows.config, self.feature_config, "the windows")
+        parts = [
+            self.predict_proba(windows.x(slice(s, s + batch)), batch)
+            for s in range(0, len(windows), batch)
+        ]
+        return np.concatenate(parts) if parts else np.zeros((0, len(self.class_names)), np.float32)
+
+
+def _check_windows(X: np.ndarray, config: FeatureConfig) -> None:
+    if X.ndim != 3 or X.shape[1:] != (config.window_steps, config.n_features):
+        raise RecognitionError(
+            f"windows have shape {X.shape}; this model takes (N, {config.window_steps}, "
+            f"{config.n_features}) (features {','.join(config.features)})"
+        )
+
+
+def _check_same_config(got: FeatureConfig, want: FeatureConfig, what: str) -> None:
+    if got != want:
+        w = want.to_json()
+        diff = {k: (v, w[k]) for k, v in got.to_json().items() if w[k] != v}
+        raise RecognitionError(
+            f"{what} were made with another feature config than the model's: "
+            + "; ".join(f"{k} {a} vs the model's {b}" for k, (a, b) in diff.items())
+        )
+
+
+def class_weights(y: np.ndarray, n_classes: int) -> np.ndarray:
+    """(C,) weights N / (n_seen · n_c) of the seen classes, 0 for unseen ones."""
+    counts = np.bincount(y, minlength=n_classes).astype(float)
+    seen = counts > 0
+    return np.where(seen, len(y) / (seen.sum() * np.maximum(counts, 1)), 0.0)
+
+
+def fit_normalisation(windows: WindowSet, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-feature mean and std (F,) over (a seeded sample of) the training windows' rows."""
+    rng = np.random.default_rng(seed)
+    n = len(windows)
+    pick = np.sort(rng.choice(n, size=min(n, NORM_SAMPLE_WINDOWS), replace=False))
+    rows = windows.x(pick).reshape(-1, windows.n_features).astype(np.float64)
+    mean = rows.mean(axis=0)
+    std = rows.std(axis=0)
+    return mean.astype(np.float32), np.where(std > 1e-6, std, 1.0).astype(np.float32)
+
+
+def train(
+    windows: WindowSet,
+    feature_config: FeatureConfig,
+    train_config: TrainConfig = TrainConfig(),
+    progress: bool = True,
+    activities: tuple[str, ...] = (),
+) -> TrainedRecogniser:
+    """Trains a recogniser on the labelled windows (y >= 0) of ``windows``."""
+    import torch
+    from tqdm import tqdm
+
+    from gaze_autonomy.recognition.model import Recogniser, RecogniserConfig, set_seed
+
+    train_config.validate()
+    _check_same_config(windows.config, feature_config, "the windows")
+    labelled = windows.subset(windows.y >= 0)
+    if len(labelled) == 0:
+        raise RecognitionError("no labelled windows to train on")
+    torch.set_num_threads(train_config.threads)
+    set_seed(train_config.seed)
+    n_classes = len(feature_config.class_names)
+    model = Recogniser(
+        RecogniserConfig(
+            n_features=feature_config.n_features,
+            n_classes=n_classes,
+            lstm_hidden=train_config.lstm_hidden,
+            dense=train_config.dense,
+            n_dense=train_config.n_dense,
+            dropout=train_config.dropout,
+        )
+    )
+    mean, std = fit_normalisation(labelled, train_config.seed)
+    weight = class_weights(labelled.y, n_classes)
+    model.feature_mean.copy_(torch.from_numpy(mean))
+    model.feature_std.copy_(torch.from_numpy(std))
+    model.class_mask.copy_(torch.from_numpy(weight > 0))
+    weight_t = torch.from_numpy(weight.astype(np.float32))
+    y_all = torch.from_numpy(labelled.y.astype(np.int64))
+    opt = torch.optim.Adam(model.parameters(), lr=train_config.lr)
+    rng = np.random.default_rng(train_config.seed)
+    n, bs = len(labelled), train_config.batch_size
+    history = {"loss": [], "accuracy": [], "epoch_s": []}
+    bar = tqdm(total=train_config.epochs * n, desc="train", unit="win", unit_scale=True,
+               disable=not progress)
+    start = time.perf_counter()
+    for epoch in range(train_config.epochs):
+        model.train()
+        t0 = time.perf_counter()
+        perm = rng.permutation(n)
+        total_loss, correct = 0.0, 0
+        for s in range(0, n, bs):
+            idx = perm[s : s + bs]
+            xb = torch.from_numpy(labelled.x(idx))
+            yb = y_all[idx]
+            logits, loss = model(xb, yb, weight=weight_t)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total_loss += float(loss.detach()) * len(idx)
+            correct += int((logits.argmax(1) == yb).sum())
+            bar.update(len(idx))
+        history["loss"].append(total_loss / n)
+        history["accuracy"].append(correct / n)
+        history["epoch_s"].append(time.perf_counter() - t0)
+        bar.set_postfix(epoch=epoch + 1, loss=f"{total_loss / n:.3f}", acc=f"{correct / n:.3f}")
+    bar.close()
+    seconds = time.perf_counter() - start
+    trained = TrainedRecogniser(
+        model=model,
+        feature_config=feature_config,
+        train_config=train_config,
+        activities=tuple(activities),
+        data_fingerprint=windows.fingerprint,
+        n_windows=n,
+        history=history,
+    )
+    trained.metrics = {
+        "train_s": seconds,
+        "train_windows_per_s": train_config.epochs * n / seconds,
+        **training_metrics(trained, labelled, train_config.seed),
+    }
+    return trained
+
+
+def training_metrics(trained: TrainedRecogniser, windows: WindowSet, seed: int) -> dict:
+    """Accuracies (pair, verb, target) of the trained model on a sample of its training windows."""
+    rng = np.random.default_rng(seed + 1)
+    pick = np.sort(rng.choice(len(windows), size=min(len(windows), NORM_SAMPLE_WINDOWS),
+                              replace=False))
+    probs = trained.predict_proba(windows.x(pick))
+    y = windows.y[pick]
+    k = trained.feature_config.n_target_slots + 1
+    verb_p, target_p = marginals(probs)
+    return {
+        "train_sample_windows": int(len(pick)),
+        "train_accuracy_pair": float(np.mean(probs.argmax(1) == y)),
+        "train_accuracy_verb": float(np.mean(verb_p.argmax(1) == y // k)),
+        "train_accuracy_target": float(np.mean(target_p.argmax(1) == y % k)),
+    }
+
+
+# --- checkpoint --------------------------------------------------------------------------
+_CARD_KEYS = ("format", "package_version", "feature_config", "window_steps", "classes",
+              "model_config", "train_config", "normalisation", "class_mask", "activities",
+              "data_fingerprint", "n_windows", "metrics", "history", "command", "weights_sha256")
+
+
+def card_of(trained: TrainedRecogniser, command: str = "", extra: dict | None = None) -> dict:
+    """The JSON card of a trained recogniser (without the weights' hash)."""
+    m = trained.model
+    return {
+        "format": CARD_FORMAT,
+        "package_version": __version__,
+        "feature_config": trained.feature_config.to_json(),
+        "window_steps": trained.feature_config.window_steps,
+        "classes": list(trained.class_names),
+        "model_config": m.config.to_json(),
+        "train_config": asdict(trained.train_config),
+        "normalisation": {
+            "mean": m.feature_mean.tolist(),
+            "std": m.feature_std.tolist(),
+            "features": list(trained.feature_config.feature_names()),
+        },
+        "class_mask": m.class_mask.tolist(),
+        "activities": list(trained.activities),
+        "data_fingerprint": trained.data_fingerprint,
+        "n_windows": trained.n_windows,
+        "metrics": trained.metrics | (extra or {}),
+        "history": trained.history,
+        "command": command,
+    }
+
+
+def _parameters(model) -> dict:
+    buffers = {"feature_mean", "feature_std", "class_mask"}
+    return {k: v.detach().contiguous() for k, v in model.state_dict().items() if k not in buffers}
+
+
+def save_run(trained: TrainedRecogniser, out_dir: Path, command: str = "",
+             extra: dict | None = None, plot: bool = True) -> Path:
+    """Writes the run folder (weights, card, loss plot) atomically; returns it."""
+    from safetensors.torch import save
+
+    weights = save(_parameters(trained.model), metadata={"format": CARD_FORMAT})
+    card = card_of(trained, command, extra)
+    card["weights_sha256"] = hashlib.sha256(weights).hexdigest()
+    out_dir = Path(out_dir)
+    with atomic_directory(out_dir) as tmp:
+        (tmp / WEIGHTS_FILE).write_bytes(weights)
+        write_text_atomic(tmp / CARD_FILE, json.dumps(card, indent=2) + "\n")
+        if plot and trained.history.get("loss"):
+            plot_history(trained.history, tmp / LOSS_PLOT_FILE)
+    return out_dir
+
+
+def plot_history(history: dict, path: Path) -> None:
+    """The loss and accuracy per epoch as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = np.arange(1, len(history["loss"]) + 1)
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=120)
+    ax.plot(epochs, history["loss"], "o-", label="weighted cross-entropy")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("training loss")
+    ax2 = ax.twinx()
+    ax2.plot(epochs, history["accuracy"], "s--", color="C1", label="pair accuracy")
+    ax2.set_ylabel("training accuracy (dropout on)")
+    ax.set_title("recogniser training")
+    fig.legend(loc="upper center", bbox_to_anchor=(0.5, 0.9), fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def read_card(run_dir: Path) -> dict:
+    """The card of a run folder, checked for format and keys."""
+    path = Path(run_dir) / CARD_FILE
+    if not path.is_file():
+        raise RecognitionError(f"{run_dir}: no {CARD_FILE}; a recogniser run holds "
+                               f"{CARD_FILE} and {WEIGHTS_FILE}")
+    try:
+        card = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise RecognitionError(f"{path}: not valid JSON ({e})") from None
+    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
+        got = card.get("format") if isinstance(card, dict) else type(card).__name__
+        raise RecognitionError(f"{path}: format is {got!r}; expected '{CARD_FORMAT}'")
+    missing = [k for k in _CARD_KEYS if k not in card]
+    if missing:
+        raise RecognitionError(f"{path}: lacks {allowed(missing)}")
+    return card
+
+
+def load_run(
+    run_dir: Path,
+    expect_features: FeatureConfig | None = None,
+    expect_activities: list[str] | tuple[str, ...] | None = None,
+) -> TrainedRecogniser:
+    """Loads a run folder without executing any of its content; checks it (module docstring)."""
+    import torch
+    from safetensors import SafetensorError
+    from safetensors.torch import load
+
+    from gaze_autonomy.recognition.model import Recogniser, RecogniserConfig
+
+    run_dir = Path(run_dir)
+    card = read_card(run_dir)
+    where = str(run_dir / CARD_FILE)
+    try:
+        feature_config = FeatureConfig.from_json(card["feature_config"], f"{where} feature_config")
+        model_config = RecogniserConfig(**card["model_config"])
+        train_config = TrainConfig(**card["train_config"])
+    except (ConfigError, TypeError) as e:
+        raise RecognitionError(f"{where}: {e}") from None
+    if list(card["classes"]) != list(feature_config.class_names):
+        raise RecognitionError(f"{where}: classes {card['classes']} do not match its feature "
+                               f"config's {list(feature_config.class_names)}")
+    if expect_features is not None:
+        _check_same_config(expect_features, feature_config, f"the features asked for ({where})")
+    if expect_activities is not None and set(expect_activities) != set(card["activities"]):
+        raise RecognitionError(
+            f"{where}: the model was trained on activities {allowed(card['activities'])}; "
+            f"asked for {allowed(expect_activities)}"
+        )
+    weights_path = run_dir / WEIGHTS_FILE
+    if not weights_path.is_file():
+        raise RecognitionError(f"{run_dir}: no {WEIGHTS_FILE}")
+    data = weights_path.read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    if digest != card["weights_sha256"]:
+        raise RecognitionError(
+            f"{weights_path}: sha256 {digest[:12]}… differs from the card's "
+            f"{str(card['weights_sha256'])[:12]}… (corrupted or replaced weights)"
+        )
+    try:
+        tensors = load(data)
+    except (SafetensorError, ValueError) as e:
+        raise RecognitionError(f"{weights_path}: not a readable safetensors file ({e})") from None
+    model = Recogniser(model_config)
+    expected = _parameters(model)
+    if set(tensors) != set(expected) or any(
+        tensors[k].shape != expected[k].shape for k in expected
+    ):
+        raise RecognitionError(
+            f"{weights_path}: tensors {sorted((k, tuple(v.shape)) for k, v in tensors.items())} "
+            "do not fit the card's network "
+            f"{sorted((k, tuple(v.shape)) for k, v in expected.items())}"
+        )
+    norm = card["normalisation"]
+    try:
+        mean = torch.tensor(norm["mean"], dtype=torch.float32)
+        std = torch.tensor(norm["std"], dtype=torch.float32)
+        mask = torch.tensor(card["class_mask"], dtype=torch.bool)
+    except (KeyError, TypeError, ValueError) as e:
+        raise RecognitionError(f"{where}: normalisation or class_mask malformed ({e})") from None
+    if mean.shape != (model_config.n_features,) or std.shape != mean.shape or mask.shape != (
+        model_config.n_classes,
+    ):
+        raise RecognitionError(
+            f"{where}: normalisation has {tuple(mean.shape)} / {tuple(std.shape)} values and "
+            f"class_mask {tuple(mask.shape)}; expected {model_config.n_features} and "
+            f"{model_config.n_classes}"
+        )
+    model.load_state_dict(tensors | {"feature_mean": mean, "feature_std": std,
+                                     "class_mask": mask})
+    model.eval()
+    return TrainedRecogniser(
+        model=model,
+        feature_config=feature_config,
+        train_config=train_config,
+        activities=tuple(card["activities"]),
+        data_fingerprint=card["data_fingerprint"],
+        n_windows=int(card["n_windows"]),
+        history=card["history"],
+        metrics=card["metrics"],
+    )

@@ -1,0 +1,60 @@
+"""A folder of trials → per-trial features and labels → windows."""
+
+import numpy as np
+import pytest
+
+from gaze_autonomy.activity_objects import activity_path
+from gaze_autonomy.errors import RecordingError
+from gaze_autonomy.features.config import FeatureConfig
+from gaze_autonomy.features.dataset import load_trials, windows
+from gaze_autonomy.features.windows import gather_windows
+
+CONFIG = FeatureConfig()
+
+
+@pytest.fixture(scope="module")
+def trials(tiny_corpus):
+    return load_trials(tiny_corpus, "powdered_drink", CONFIG)
+
+
+def test_each_labelled_step_names_its_target_through_the_step_s_order(trials):
+    k = CONFIG.n_target_slots + 1
+    for t in trials:
+        assert t.hand_source == "labels"
+        steps = np.flatnonzero(t.label >= 0)
+        assert len(steps) > 0.5 * len(t)
+        names = t.target_name(steps, t.label[steps] % k, CONFIG.n_target_slots)
+        np.testing.assert_array_equal(names, t.label_target[steps])
+        verbs = np.array(["reach", "move", "set_down", "manipulate"])[t.label[steps] // k]
+        np.testing.assert_array_equal(verbs, t.label_verb[steps])
+        # Unlabelled: no hand acts, a target ranked Object 4, or no whole valid window.
+        rest = np.flatnonzero(t.label < 0)
+        object_4 = np.isin(t.label_target[rest], t.order[rest, 3]) & (t.label_verb[rest] != "")
+        assert np.all((t.label_verb[rest] == "") | ~t.valid[rest] | object_4)
+
+
+def test_windows_gather_each_trial_s_rows(trials):
+    ws = windows(trials, CONFIG)
+    assert len(ws) == sum(int((t.label >= 0).sum()) for t in trials)
+    i = len(ws) - 1
+    t = trials[ws.trial_index[i]]
+    own = gather_windows(t.channels, t.slots, ws.step_index[i : i + 1], CONFIG)
+    np.testing.assert_array_equal(ws.x(slice(i, i + 1)), own)
+    assert ws.x(np.arange(3)).shape == (3, 75, 25)
+    everything = windows(trials, CONFIG, labelled_only=False)
+    assert len(everything) == sum(int(t.valid.sum()) for t in trials) > len(ws)
+
+
+def test_subjects_paths_and_the_cache(tiny_corpus, trials, tmp_path):
+    one = load_trials(tiny_corpus, str(activity_path("powdered_drink")), CONFIG, subjects=["s02"])
+    assert [t.subject for t in one] == ["s02"]
+    cached = load_trials(tiny_corpus, ["powdered_drink"], CONFIG, cache_dir=tmp_path)
+    again = load_trials(tiny_corpus, ["powdered_drink"], CONFIG, cache_dir=tmp_path)
+    assert len(list(tmp_path.glob("*.npz"))) == len(trials)
+    for a, b, c in zip(trials, cached, again, strict=True):
+        np.testing.assert_array_equal(a.channels, c.channels)
+        np.testing.assert_array_equal(a.order, c.order)
+        np.testing.assert_array_equal(b.label, c.label)
+        assert a.fingerprint == c.fingerprint and a.objects == c.objects
+    with pytest.raises(RecordingError, match="no trial of activity instant_coffee"):
+        load_trials(tiny_corpus, "instant_coffee", CONFIG)

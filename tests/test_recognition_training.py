@@ -1,0 +1,79 @@
+"""Training end to end on a tiny corpus, and the checkpoint's round trip and refusals."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gaze_autonomy.errors import RecognitionError
+from gaze_autonomy.features.config import FeatureConfig
+from gaze_autonomy.features.dataset import load_trials, windows
+from gaze_autonomy.recognition.training import (
+    CARD_FILE,
+    WEIGHTS_FILE,
+    TrainConfig,
+    class_weights,
+    load_run,
+    save_run,
+    train,
+)
+
+CONFIG = FeatureConfig()
+
+
+@pytest.fixture(scope="module")
+def run(tiny_corpus, tmp_path_factory):
+    ws = windows(load_trials(tiny_corpus, "powdered_drink", CONFIG), CONFIG)
+    trained = train(ws, CONFIG, TrainConfig(epochs=1, seed=3), progress=False,
+                    activities=("powdered_drink",))
+    out = save_run(trained, tmp_path_factory.mktemp("run") / "run", command="test")
+    return ws, trained, out
+
+
+def test_training_masks_unseen_pairs_and_weights_classes(run):
+    ws, trained, out = run
+    probs = trained.predict_windows(ws.subset(np.arange(len(ws)) < 300))
+    assert probs.shape == (300, 16)
+    np.testing.assert_allclose(probs.sum(1), 1.0, atol=1e-5)
+    unseen = np.bincount(ws.y, minlength=16) == 0
+    assert unseen.any()  # e.g. manipulate the support surface
+    assert (probs[:, unseen] == 0).all()
+    w = class_weights(np.array([0, 0, 0, 1]), 3)
+    np.testing.assert_allclose(w, [4 / 6, 4 / 2, 0.0])  # N / (seen · n_c); unseen 0
+    assert (out / "loss.png").is_file()
+    assert trained.metrics["train_windows_per_s"] > 0
+
+
+def test_round_trip_gives_the_same_probabilities(run):
+    ws, trained, out = run
+    loaded = load_run(out, expect_features=CONFIG, expect_activities=["powdered_drink"])
+    X = ws.x(np.arange(50))
+    np.testing.assert_array_equal(loaded.predict_proba(X), trained.predict_proba(X))
+    card = json.loads((out / CARD_FILE).read_text())
+    assert card["classes"][0] == "reach:object_1" and card["command"] == "test"
+    assert len(card["normalisation"]["mean"]) == 25
+
+
+def test_refusals_name_what_differs(run, tmp_path):
+    _, _, out = run
+    with pytest.raises(RecognitionError, match="window_steps 30 vs the model's 75"):
+        load_run(out, expect_features=FeatureConfig(window_steps=30))
+    with pytest.raises(RecognitionError, match="trained on activities powdered_drink"):
+        load_run(out, expect_activities=["instant_coffee"])
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / CARD_FILE).write_text((out / CARD_FILE).read_text())
+    data = bytearray((out / WEIGHTS_FILE).read_bytes())
+    data[-10] ^= 0xFF
+    (broken / WEIGHTS_FILE).write_bytes(bytes(data))
+    with pytest.raises(RecognitionError, match="corrupted"):
+        load_run(broken)
+    card = json.loads((out / CARD_FILE).read_text())
+    card["format"] = "keras-h5"
+    (broken / CARD_FILE).write_text(json.dumps(card))
+    with pytest.raises(RecognitionError, match="format is 'keras-h5'"):
+        load_run(broken)
+    with pytest.raises(RecognitionError, match="no card.json"):
+        load_run(tmp_path)
+    with pytest.raises(RecognitionError, match="this model takes"):
+        load_run(out).predict_proba(np.zeros((2, 75, 20), np.float32))
