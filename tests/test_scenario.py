@@ -15,6 +15,7 @@ from gaze_autonomy.scene.scenario import (
     check_yaml_against_schema,
     load_scenario,
     object_poses,
+    person_head_sphere,
     pose_matrix,
     scenario_names,
     scenario_path,
@@ -85,6 +86,44 @@ def test_pose_matrix_uses_drakes_roll_pitch_yaw():
     pose = scenario.head
     X = RigidTransform(RollPitchYaw(np.deg2rad(pose.rpy_deg)), pose.xyz).GetAsMatrix4()
     np.testing.assert_allclose(pose_matrix(pose), X, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_person_head_sphere_sits_behind_the_eyes_and_encloses_them(name):
+    scenario = load_scenario(name)
+    p_WC, radius = person_head_sphere(scenario)
+    X_WH = pose_matrix(scenario.head)
+    eyes = X_WH[:3, 3]
+    assert radius == pytest.approx(0.15)
+    # 7 cm behind and 2 cm below the eyes in the (pitched) head frame.
+    np.testing.assert_allclose(X_WH[:3, :3].T @ (p_WC - eyes), [-0.07, 0.0, -0.02], atol=1e-12)
+    assert np.linalg.norm(p_WC - eyes) < radius
+    assert p_WC[0] < eyes[0] and p_WC[2] > TABLE_TOP_Z + 0.3
+
+
+def test_an_explicit_person_head_centre_is_used_as_given(tmp_path):
+    explicit = "person_head: {center_xyz: [-0.4, 0.0, 1.2], radius_m: 0.2}"
+    path = _write(tmp_path, _shipped_text().replace("person_head: {radius_m: 0.15}", explicit))
+    p_WC, radius = person_head_sphere(load_scenario(path))
+    np.testing.assert_array_equal(p_WC, [-0.4, 0.0, 1.2])
+    assert radius == 0.2
+
+
+def test_a_bad_person_head_names_the_key_and_what_is_allowed(tmp_path):
+    cases = {
+        "person_head: {center_xyz: [-0.4, 0.0]}":
+            "person_head.center_xyz has 2 values; expected 3 (metres) or none",
+        "person_head: {radius_m: 0.0}": "person_head.radius_m is 0.0; expected > 0",
+        # Metres typed as centimetres: the sphere is nowhere near the eyes.
+        "person_head: {center_xyz: [-40.0, 0.0, 120.0]}": "does not contain the eyes at head.xyz",
+        "person_head: {radius: 0.1}": "'person_head.radius' is not a known key; allowed: "
+                                      "center_xyz, radius_m",
+    }
+    for new, expected in cases.items():
+        path = _write(tmp_path, _shipped_text().replace("person_head: {radius_m: 0.15}", new))
+        with pytest.raises(ConfigError) as e:
+            load_scenario(path)
+        assert expected in str(e.value) and str(path) in str(e.value), (new, str(e.value))
 
 
 def _write(tmp_path, text: str):

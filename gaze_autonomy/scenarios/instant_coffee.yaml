@@ -28,3 +28,6 @@ head:
   rpy_deg: [0.0, 35.0, 0.0]
 time_step_s: 0.01
 contact_model: point
+# The person's head as a sphere the safety monitor keeps the robot clear of (placed from
+# head: centre 7 cm behind and 2 cm below the eyes; give center_xyz to place it yourself).
+person_head: {radius_m: 0.15}

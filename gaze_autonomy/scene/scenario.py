@@ -90,6 +90,23 @@ class GraspConfig:
     period_s: float = 0.01
 
 
+# Centre of the sphere that encloses the seated person's head, in the head frame (origin
+# between the eyes, x forward, z up): 7 cm behind and 2 cm below the eyes. With a 0.15 m
+# radius it holds the adult head (nose ≈ 3 cm in front of the eyes, vertex ≈ 12 cm above,
+# chin ≈ 12 cm below and 4 cm in front, back of the head ≈ 19 cm behind the glabella).
+PERSON_HEAD_CENTER_H_M = (-0.07, 0.0, -0.02)
+PERSON_HEAD_RADIUS_M = 0.15
+
+
+@dataclass
+class PersonHeadConfig:
+    """The seated person's head as a sphere (world frame), kept clear by the safety monitor."""
+
+    # Centre (m). Empty: PERSON_HEAD_CENTER_H_M in the nominal head frame ``head``.
+    center_xyz: list[float] = field(default_factory=list)
+    radius_m: float = PERSON_HEAD_RADIUS_M
+
+
 @dataclass
 class Scenario:
     """One workspace. All poses are in the world frame (z up, metres)."""
@@ -106,6 +123,8 @@ class Scenario:
     objects: list[ObjectPlacement] = field(default_factory=list)
     # The user's nominal head pose (the eye tracker's head frame: x forward, y left, z up).
     head: PoseConfig = field(default_factory=PoseConfig)
+    # The head as a sphere for clearance checks; by default placed from ``head``.
+    person_head: PersonHeadConfig = field(default_factory=PersonHeadConfig)
     # MultibodyPlant discrete time step (s).
     time_step_s: float = 0.002
     # MultibodyPlant contact model; see CONTACT_MODELS.
@@ -151,11 +170,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return scenario
 
 
-def check_yaml_against_schema(text: str, schema: type, source: str) -> None:
+def check_yaml_against_schema(
+    text: str, schema: type, source: str, kind: str = "scenario"
+) -> None:
     """Raises ConfigError at the first YAML syntax error, unknown key or mistyped value.
 
-    The message names the file, the line and column, the key path (``objects[1].pose.xyz``)
-    and what is allowed there.
+    The message names the ``kind`` of file and the file, the line and column, the key path
+    (``objects[1].pose.xyz``) and what is allowed there.
     """
     import yaml
 
@@ -165,23 +186,23 @@ def check_yaml_against_schema(text: str, schema: type, source: str) -> None:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(e, "problem", None) or str(e)
-        raise ConfigError(f"scenario '{source}': {where}malformed YAML: {problem}") from None
+        raise ConfigError(f"{kind} '{source}': {where}malformed YAML: {problem}") from None
     if root is None:
-        raise ConfigError(f"scenario '{source}': the file is empty; expected a mapping of keys")
-    _check_node(root, schema, "", source)
+        raise ConfigError(f"{kind} '{source}': the file is empty; expected a mapping of keys")
+    _check_node(root, schema, "", f"{kind} '{source}'")
 
 
 def _where(node) -> str:
     return f"line {node.start_mark.line + 1}, column {node.start_mark.column + 1}"
 
 
-def _check_node(node, expected, key: str, source: str) -> None:
+def _check_node(node, expected, key: str, what: str) -> None:
     import yaml
 
     label = key or "the document"
 
     def fail(message: str):
-        raise ConfigError(f"scenario '{source}': {_where(node)}: {label} {message}")
+        raise ConfigError(f"{what}: {_where(node)}: {label} {message}")
 
     if dataclasses.is_dataclass(expected):
         if not isinstance(node, yaml.MappingNode):
@@ -193,17 +214,17 @@ def _check_node(node, expected, key: str, source: str) -> None:
             if name not in hints:
                 child = f"{key}.{name}" if key else name
                 raise ConfigError(
-                    f"scenario '{source}': {_where(key_node)}: '{child}' is not a known key; "
+                    f"{what}: {_where(key_node)}: '{child}' is not a known key; "
                     f"allowed: {allowed(hints)}"
                 )
-            _check_node(value_node, hints[name], f"{key}.{name}" if key else name, source)
+            _check_node(value_node, hints[name], f"{key}.{name}" if key else name, what)
         return
     if typing.get_origin(expected) is list:
         (item_type,) = typing.get_args(expected)
         if not isinstance(node, yaml.SequenceNode):
             fail("should be a list")
         for i, item in enumerate(node.value):
-            _check_node(item, item_type, f"{key}[{i}]", source)
+            _check_node(item, item_type, f"{key}[{i}]", what)
         return
     if not isinstance(node, yaml.ScalarNode):
         fail(f"should be a single {expected.__name__} value")
@@ -274,6 +295,18 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>") -> None:
         )
     for key in ("table", "arm_base", "head"):
         check_pose(key, getattr(scenario, key))
+    sphere = scenario.person_head
+    if len(sphere.center_xyz) not in (0, 3):
+        fail("person_head.center_xyz", f"has {len(sphere.center_xyz)} values; expected 3 "
+             "(metres) or none (placed from head)")
+    if sphere.radius_m <= 0:
+        fail("person_head.radius_m", f"is {sphere.radius_m}; expected > 0")
+    p_WC, radius = person_head_sphere(scenario)
+    eyes_off = float(np.linalg.norm(np.asarray(scenario.head.xyz, dtype=float) - p_WC))
+    if eyes_off >= radius:
+        # A sphere that misses the eyes guards some other place than the person's head.
+        fail("person_head", f"(centre {np.round(p_WC, 3).tolist()}, radius {radius} m) does not "
+             f"contain the eyes at head.xyz {list(scenario.head.xyz)} ({eyes_off:.3f} m away)")
     for gain in ("kp", "ki", "kd"):
         check_gains(f"arm_controller.{gain}", getattr(scenario.arm_controller, gain))
     for section in ("gripper_controller", "grasp"):
@@ -344,6 +377,16 @@ def _transform(xyz_m, rpy_rad) -> np.ndarray:
     X[:3, :3] = quat_to_matrix(quat_from_rpy(np.asarray(rpy_rad, dtype=float)))
     X[:3, 3] = xyz_m
     return X
+
+
+def person_head_sphere(scenario: Scenario) -> tuple[np.ndarray, float]:
+    """The person's head sphere: world centre p_WC (3,) in metres and its radius."""
+    sphere = scenario.person_head
+    if sphere.center_xyz:
+        return np.asarray(sphere.center_xyz, dtype=float), float(sphere.radius_m)
+    X_WH = pose_matrix(scenario.head)
+    p_WC = X_WH[:3, :3] @ np.asarray(PERSON_HEAD_CENTER_H_M) + X_WH[:3, 3]
+    return p_WC, float(sphere.radius_m)
 
 
 def object_poses(scenario: Scenario) -> dict[str, np.ndarray]:

@@ -252,14 +252,15 @@ def scripted_joint_positions(q_home_rad, t_s):
     return q, v
 
 
-def scripted_joint_trajectory(q_home_rad, duration_s: float):
-    """The scripted motion as a cubic-Hermite PiecewisePolynomial over [0, duration_s]."""
+def scripted_joint_trajectory(q_home_rad, duration_s: float, speed: float = 1.0):
+    """The scripted motion as a cubic-Hermite PiecewisePolynomial over [0, duration_s],
+    played ``speed`` times as fast (0.5: half the joint and tool speeds)."""
     from pydrake.trajectories import PiecewisePolynomial
 
     n = max(2, int(np.ceil(duration_s / SCRIPT_SAMPLE_S)) + 1)
     t = np.linspace(0.0, duration_s, n)
-    q, v = scripted_joint_positions(q_home_rad, t)
-    return PiecewisePolynomial.CubicHermite(t, q.T, v.T)
+    q, v = scripted_joint_positions(q_home_rad, speed * t)
+    return PiecewisePolynomial.CubicHermite(t, q.T, speed * v.T)
 
 
 def build_scripted_station(
