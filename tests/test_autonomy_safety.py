@@ -12,7 +12,12 @@ from gaze_autonomy.autonomy.safety import SafetyConfig, ViolationKind
 from gaze_autonomy.errors import ConfigError
 from gaze_autonomy.scene import station as st
 from gaze_autonomy.scene.arm import GEN3_POSITION_LIMITS_RAD, GEN3_VELOCITY_LIMITS_RAD_S
-from gaze_autonomy.scene.scenario import PoseConfig, load_scenario, person_head_sphere
+from gaze_autonomy.scene.scenario import (
+    PoseConfig,
+    load_scenario,
+    person_head_sphere,
+    pose_matrix,
+)
 
 SCENARIO = "instant_coffee"
 K = ViolationKind
@@ -77,6 +82,12 @@ def test_a_nan_or_infinity_is_an_invalid_input_naming_the_input():
     assert sf.check_finite(a=np.zeros(3), b=[1.0]) is None
     finding = sf.check_finite(a=np.zeros(3), b=[np.nan], c=[np.inf])
     assert finding.kind is K.INVALID_INPUT and finding.detail == "non-finite values in b, c"
+    # The checks themselves never read a NaN as within their limits.
+    nan7 = np.full(7, np.nan)
+    assert sf.check_joint_positions(nan7, 0.001) is not None
+    assert sf.check_joint_velocities(nan7, 1.0) is not None
+    assert sf.check_tracking(nan7, np.zeros(7), 0.05) is not None
+    assert sf.check_tool_speed(float("nan"), SafetyConfig()) is not None
 
 
 def _clearances(**kw):
@@ -455,6 +466,21 @@ def test_the_head_sphere_trips_head_clearance_at_its_exact_distance(fixed):
         state = monitor.monitor_state(context)
         assert monitor.GetOutputPort("clearance_m").Eval(context)[2] == pytest.approx(clearance)
         assert _kinds(state) == ({K.HEAD_CLEARANCE} if trips else set())
+
+
+def test_the_head_sphere_follows_a_connected_head_pose(home):
+    X_WH0 = RigidTransform(pose_matrix(home.scenario.head))
+    head = home.monitor.GetInputPort("head_pose")
+    head.FixValue(home.context, X_WH0)
+    assert sum(home.check(0.0).counts) == 0
+    assert home.output("clearance_m")[2] == pytest.approx(0.15)  # nominal: as unconnected
+    # The person leans 30 cm toward the arm (to their right, -y).
+    head.FixValue(home.context, RigidTransform([0.0, -0.30, 0.0]) @ X_WH0)
+    state = home.check()
+    assert _kinds(state) == {K.HEAD_CLEARANCE}
+    assert state.stopped_by.value < SafetyConfig().head_min_distance_m
+    head.FixValue(home.context, RigidTransform([np.nan, 0.0, 0.0]) @ X_WH0)
+    assert K.INVALID_INPUT in home.check().active
 
 
 # --- in a running station ----------------------------------------------------------------

@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, Sphere
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.errors import ConfigError, SceneError, allowed
@@ -47,7 +48,11 @@ from gaze_autonomy.scene.arm import (
     GEN3_POSITION_LIMITS_RAD,
     GEN3_VELOCITY_LIMITS_RAD_S,
 )
-from gaze_autonomy.scene.scenario import check_yaml_against_schema, person_head_sphere
+from gaze_autonomy.scene.scenario import (
+    check_yaml_against_schema,
+    person_head_sphere,
+    pose_matrix,
+)
 
 SAFETY_CONFIG_PATH = Path(__file__).resolve().parent / "config" / "safety.yaml"
 
@@ -213,35 +218,38 @@ def check_finite(**arrays) -> Finding | None:
                    f"non-finite values in {', '.join(bad)}")
 
 
+def _joint_finding(kind: ViolationKind, measure, threshold: float, describe) -> Finding | None:
+    """A finding for the joint whose ``measure`` is largest, if it exceeds ``threshold``
+    (NaN does); ``describe(j)`` says what happened at joint index j."""
+    j = int(np.argmax(measure))
+    if measure[j] <= threshold:
+        return None
+    return Finding(kind, float(measure[j]), threshold, describe(j))
+
+
 def check_joint_positions(q_rad, tolerance_rad: float,
                           limits_rad=GEN3_POSITION_LIMITS_RAD) -> Finding | None:
     """A ``joint_position`` finding for the joint furthest beyond its limit, if any is."""
     q_rad = np.asarray(q_rad, dtype=float)
-    excess = joint_position_excess_rad(q_rad, limits_rad)
-    j = int(np.argmax(excess))
-    if excess[j] <= tolerance_rad:
-        return None
-    return Finding(ViolationKind.JOINT_POSITION, float(excess[j]), tolerance_rad,
-                   f"{GEN3_JOINT_NAMES[j]} at {q_rad[j]:+.4f} rad, limit ±{limits_rad[j]:.4f} rad")
+    return _joint_finding(
+        ViolationKind.JOINT_POSITION, joint_position_excess_rad(q_rad, limits_rad), tolerance_rad,
+        lambda j: f"{GEN3_JOINT_NAMES[j]} at {q_rad[j]:+.4f} rad, limit ±{limits_rad[j]:.4f} rad")
 
 
 def check_joint_velocities(v_rad_s, fraction: float,
                            limits_rad_s=GEN3_VELOCITY_LIMITS_RAD_S) -> Finding | None:
     """A ``joint_velocity`` finding for the joint fastest relative to its limit, if too fast."""
     v_rad_s = np.asarray(v_rad_s, dtype=float)
-    ratio = joint_velocity_ratio(v_rad_s, limits_rad_s)
-    j = int(np.argmax(ratio))
-    if ratio[j] <= fraction:
-        return None
-    return Finding(ViolationKind.JOINT_VELOCITY, float(ratio[j]), fraction,
-                   f"{GEN3_JOINT_NAMES[j]} at {v_rad_s[j]:+.4f} rad/s, "
-                   f"limit {fraction * limits_rad_s[j]:.4f} rad/s")
+    return _joint_finding(
+        ViolationKind.JOINT_VELOCITY, joint_velocity_ratio(v_rad_s, limits_rad_s), fraction,
+        lambda j: f"{GEN3_JOINT_NAMES[j]} at {v_rad_s[j]:+.4f} rad/s, "
+                  f"limit {fraction * limits_rad_s[j]:.4f} rad/s")
 
 
 def check_tool_speed(speed_m_s: float, config: SafetyConfig) -> Finding | None:
     """A ``tool_speed`` finding when the tool is faster than the trip speed (limit − margin)."""
     trip = config.tool_speed_trip_m_s
-    if speed_m_s <= trip:
+    if speed_m_s <= trip:  # NaN is not
         return None
     return Finding(ViolationKind.TOOL_SPEED, float(speed_m_s), trip,
                    f"tool at {1000 * speed_m_s:.0f} mm/s, trips above {1000 * trip:.0f} mm/s "
@@ -251,11 +259,8 @@ def check_tool_speed(speed_m_s: float, config: SafetyConfig) -> Finding | None:
 def check_tracking(q_desired_rad, q_measured_rad, threshold_rad: float) -> Finding | None:
     """A ``tracking_error`` finding when a joint is over ``threshold_rad`` from its command."""
     diff = np.abs(np.asarray(q_desired_rad, float) - np.asarray(q_measured_rad, float))
-    j = int(np.argmax(diff))
-    if diff[j] <= threshold_rad:
-        return None
-    return Finding(ViolationKind.TRACKING_ERROR, float(diff[j]), threshold_rad,
-                   f"{GEN3_JOINT_NAMES[j]} {diff[j]:.4f} rad from its command")
+    return _joint_finding(ViolationKind.TRACKING_ERROR, diff, threshold_rad,
+                          lambda j: f"{GEN3_JOINT_NAMES[j]} {diff[j]:.4f} rad from its command")
 
 
 @dataclass(frozen=True)
@@ -513,6 +518,9 @@ class SafetyMonitor(LeafSystem):
       - ``body_poses`` (abstract): the plant's body poses (station ``body_poses``).
       - ``query_object`` (abstract): SceneGraph's QueryObject (station ``query_object``).
       - ``reset`` (1, optional): > 0.5 clears a latched stop at an update that finds nothing.
+      - ``head_pose`` (abstract RigidTransform X_WH, optional): the person's head frame now
+        (the simulated operator's ``head_pose``); the head sphere keeps its place in that
+        frame. Unconnected: the sphere stays where the scenario puts it.
     Output ports (they depend on the state only, so a consumer may feed the monitor's inputs):
       - ``stop`` (1): 1.0 from the first violation until a reset, else 0.0.
       - ``violation`` (abstract): the ``SafetyViolation`` that latched the stop, or None.
@@ -541,6 +549,9 @@ class SafetyMonitor(LeafSystem):
         self._tool_row = list(self._geometry.body_index).index(int(frame.body().index()))
         self._X_BT = frame.GetFixedPoseInBodyFrame().GetAsMatrix4()
         self._p_W_head_m, self._head_radius_m = person_head_sphere(scenario)
+        # The sphere's centre in the head frame, so that it follows a moving head.
+        X_WH0 = pose_matrix(scenario.head)
+        self._p_H_head_m = X_WH0[:3, :3].T @ (self._p_W_head_m - X_WH0[:3, 3])
         plant = handles.plant
 
         self._arm_state = self.DeclareVectorInputPort("arm_state", 14)
@@ -551,6 +562,8 @@ class SafetyMonitor(LeafSystem):
         self._query_object = self.DeclareAbstractInputPort(
             "query_object", handles.scene_graph.get_query_output_port().Allocate())
         self._reset = self.DeclareVectorInputPort("reset", 1)
+        self._head_pose = self.DeclareAbstractInputPort(
+            "head_pose", AbstractValue.Make(RigidTransform()))
 
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(MonitorState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period_s, 0.0, self._update)
@@ -591,8 +604,12 @@ class SafetyMonitor(LeafSystem):
         X_WB_all = self._geometry.body_poses_W(self._body_poses.Eval(context))
         X_WB = X_WB_all[self._tool_row]
         p_W_tool = X_WB[:3, :3] @ self._X_BT[:3, 3] + X_WB[:3, 3]
+        p_W_head = self._p_W_head_m
+        if self._head_pose.HasValue(context):
+            X_WH = self._head_pose.Eval(context).GetAsMatrix4()
+            p_W_head = X_WH[:3, :3] @ self._p_H_head_m + X_WH[:3, 3]
         invalid = check_finite(arm_state=x, arm_desired_state=x_d, grasp_state=[held],
-                               body_poses=X_WB_all)
+                               body_poses=X_WB_all, head_pose=p_W_head)
         if invalid is None and not (held == round(held) and -1 <= held < self._num_objects):
             last = self._num_objects - 1
             invalid = Finding(ViolationKind.INVALID_INPUT, held, -1.0,
@@ -610,7 +627,7 @@ class SafetyMonitor(LeafSystem):
             findings.append(check_tool_speed(speed, config))
         clearances = robot_clearances(
             self._query_object.Eval(context), self._geometry, X_WB_all, int(held),
-            self._p_W_head_m, self._head_radius_m, config.clearance_query_m,
+            p_W_head, self._head_radius_m, config.clearance_query_m,
             config.head_min_distance_m + config.clearance_query_m)
         summary = clearances.summary_m()
         if not np.all(np.isfinite(summary)):
