@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "gaze_autonomy.gaze.commands",  # gaze
     "gaze_autonomy.human.commands",  # generate, replay
     "gaze_autonomy.evaluation.commands",  # stats
+    "gaze_autonomy.autonomy.commands",  # execute
     "gaze_autonomy.bench",  # bench
 )
 

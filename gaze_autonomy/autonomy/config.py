@@ -1,0 +1,147 @@
+"""The executor's configuration and the affordance table: YAML files with dataclass schemas.
+
+``load_executor_config`` reads the triggering rules (threshold, dwell, hysteresis, confirm,
+period); ``load_affordances`` the table of what may be done with what is held (the paper's
+"Specificity" lookup: mug + held pitcher -> pour, ...). Both are checked on load: unknown keys
+and mistyped values name the file, line and key; unknown object names, goal kinds and
+subverbs name what is allowed.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gaze_autonomy.errors import ConfigError, allowed
+from gaze_autonomy.scene.catalogue import OBJECT_NAMES
+from gaze_autonomy.scene.scenario import check_yaml_against_schema
+
+CONFIG_DIR = Path(__file__).resolve().parent / "config"
+DEFAULT_EXECUTOR_CONFIG = CONFIG_DIR / "executor.yaml"
+DEFAULT_AFFORDANCES = CONFIG_DIR / "affordances.yaml"
+
+MOVE_GOALS = ("spoon_into", "spout_over", "above_seat", "aim_at")
+SUBVERBS = ("stir", "scoop", "drop", "pour", "spray", "open", "close", "unscrew", "lift",
+            "insert", "screw")
+WHEN = ("", "held_seated", "held_unseated")
+
+
+@dataclass
+class ExecutorConfig:
+    """When a recognised pair triggers a primitive (see config/executor.yaml)."""
+
+    threshold: float = 0.6
+    dwell_s: float = 0.25
+    hysteresis: float = 0.15
+    confirm_required: bool = False
+    period_s: float = 0.01
+    allow_retarget: bool = True
+    max_tool_speed_m_s: float = 0.25
+
+
+@dataclass
+class MoveRule:
+    held: str = ""
+    targets: list[str] = field(default_factory=list)
+    goal: str = ""
+
+
+@dataclass
+class SubverbRule:
+    name: str = ""
+    when: str = ""
+
+
+@dataclass
+class ManipulateRule:
+    held: str = ""
+    targets: list[str] = field(default_factory=list)
+    subverbs: list[SubverbRule] = field(default_factory=list)
+
+
+@dataclass
+class AffordanceTable:
+    """What may be done with a held object: move goals and manipulate subverbs per target."""
+
+    move: list[MoveRule] = field(default_factory=list)
+    manipulate: list[ManipulateRule] = field(default_factory=list)
+
+    def move_goal(self, held: str, target: str) -> str | None:
+        """The move goal kind for carrying ``held`` to ``target``, or None if not allowed."""
+        for rule in self.move:
+            if rule.held == held and target in rule.targets:
+                return rule.goal
+        return None
+
+    def subverbs(self, held: str, target: str) -> list[SubverbRule]:
+        """The manipulate subverbs allowed for ``held`` on ``target`` (empty: none)."""
+        for rule in self.manipulate:
+            if rule.held == held and target in rule.targets:
+                return list(rule.subverbs)
+        return []
+
+
+def _load_typed(path: Path, schema: type, kind: str):
+    from pydrake.common.yaml import yaml_load_typed
+
+    text = Path(path).read_text(encoding="utf-8")
+    check_yaml_against_schema(text, schema, source=str(path), kind=kind)
+    try:
+        return yaml_load_typed(schema=schema, data=text, defaults=schema())
+    except (RuntimeError, ValueError) as e:
+        raise ConfigError(f"{kind} '{path}': {e}") from None
+
+
+def load_executor_config(path: str | Path = DEFAULT_EXECUTOR_CONFIG) -> ExecutorConfig:
+    """Loads and checks an executor config (defaults: config/executor.yaml)."""
+    config = _load_typed(Path(path), ExecutorConfig, "executor config")
+    validate_executor_config(config, str(path))
+    return config
+
+
+def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -> None:
+    def fail(key, message):
+        raise ConfigError(f"executor config '{source}': {key} {message}")
+
+    if not 0.0 < config.threshold <= 1.0:
+        fail("threshold", f"is {config.threshold}; expected in (0, 1]")
+    if not 0.0 <= config.hysteresis < config.threshold:
+        fail("hysteresis", f"is {config.hysteresis}; expected in [0, threshold)")
+    for key in ("dwell_s",):
+        if getattr(config, key) < 0:
+            fail(key, f"is {getattr(config, key)}; expected >= 0")
+    for key in ("period_s", "max_tool_speed_m_s"):
+        if getattr(config, key) <= 0:
+            fail(key, f"is {getattr(config, key)}; expected > 0")
+
+
+def load_affordances(path: str | Path = DEFAULT_AFFORDANCES) -> AffordanceTable:
+    """Loads and checks an affordance table (default: config/affordances.yaml)."""
+    table = _load_typed(Path(path), AffordanceTable, "affordance table")
+    source = f"affordance table '{path}'"
+
+    def check_object(key, name):
+        if name not in OBJECT_NAMES:
+            raise ConfigError(f"{source}: {key} '{name}' is not a known object; known: "
+                              f"{allowed(OBJECT_NAMES)}")
+
+    for i, rule in enumerate(table.move):
+        check_object(f"move[{i}].held", rule.held)
+        for j, t in enumerate(rule.targets):
+            check_object(f"move[{i}].targets[{j}]", t)
+        if rule.goal not in MOVE_GOALS:
+            raise ConfigError(f"{source}: move[{i}].goal '{rule.goal}' is not a goal kind; "
+                              f"allowed: {allowed(MOVE_GOALS)}")
+    for i, rule in enumerate(table.manipulate):
+        check_object(f"manipulate[{i}].held", rule.held)
+        for j, t in enumerate(rule.targets):
+            check_object(f"manipulate[{i}].targets[{j}]", t)
+        if not rule.subverbs:
+            raise ConfigError(f"{source}: manipulate[{i}].subverbs is empty")
+        for j, s in enumerate(rule.subverbs):
+            if s.name not in SUBVERBS:
+                raise ConfigError(f"{source}: manipulate[{i}].subverbs[{j}].name '{s.name}' is "
+                                  f"not a subverb the executor can do; allowed: "
+                                  f"{allowed(SUBVERBS)}")
+            if s.when not in WHEN:
+                raise ConfigError(f"{source}: manipulate[{i}].subverbs[{j}].when '{s.when}' "
+                                  f"is not known; allowed: '', {allowed(w for w in WHEN if w)}")
+    return table

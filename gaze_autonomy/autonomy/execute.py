@@ -1,0 +1,199 @@
+"""The executor in the station, driven by a scripted intent: ``gaze-autonomy execute``.
+
+``build_execute_diagram`` wires a ``PrimitiveExecutor`` to the station; its intent inputs
+(pair probabilities, target names, subverb, gaze point, buttons) are exported so a script,
+or later the recogniser, can drive them. ``run_intent`` plays a list of ``IntentStep``s one
+after the other: each step's pair gets probability 1 until the executor reports the
+primitive (done, aborted or refused), then nothing for a short gap (the pair falls below
+threshold - hysteresis, as a recogniser's would between primitives).
+
+Safety monitor: PENDING. The executor's commands go straight to the station until helper
+S's ``autonomy/safety.py`` ``SafetyMonitor`` lands; ``safety_violations`` is reported as None
+meanwhile.
+"""
+
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder
+
+from gaze_autonomy.autonomy.config import (
+    ExecutorConfig,
+    load_affordances,
+    load_executor_config,
+)
+from gaze_autonomy.autonomy.executor import TARGET_SLOTS, PrimitiveExecutor
+from gaze_autonomy.autonomy.primitives import TABLE, PrimitivePlanner
+from gaze_autonomy.autonomy.world import PlanningWorld
+from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.scene.scenario import Scenario, object_poses
+from gaze_autonomy.scene.station import build_station, make_simulator
+
+GAP_S = 0.1
+STEP_TIMEOUT_S = 60.0
+CHUNK_S = 0.05
+# Where the script "looks" to set a lid or cap down: beside its container, nearer the user
+# and to their left (the arm's side, -y, is where the mug stands).
+LID_SPOT_OFFSET_M = (-0.10, 0.12)
+
+
+@dataclass(frozen=True)
+class IntentStep:
+    verb: str
+    target: str
+    subverb: str = ""
+
+
+@dataclass
+class ExecuteRun:
+    scenario: str
+    records: list
+    steps: int
+    sim_time_s: float
+    wall_time_s: float
+    safety_violations: object = None
+    notes: list = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return (len(self.records) == self.steps and
+                all(r.outcome == "done" and r.post_condition_met for r in self.records))
+
+    def to_json(self) -> dict:
+        return {
+            "scenario": self.scenario,
+            "success": self.success,
+            "safety_violations": self.safety_violations,
+            "safety_monitor": "pending: autonomy/safety.py SafetyMonitor not yet in the diagram",
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "steps": self.steps,
+            "primitives": [_finite_or_none({**_record_fields(r), "label": r.label})
+                           for r in self.records],
+            "notes": self.notes,
+        }
+
+
+def _record_fields(record) -> dict:
+    return {f.name: getattr(record, f.name) for f in fields(record) if f.name != "plan"}
+
+
+def _finite_or_none(record: dict) -> dict:
+    """NaN (no clearance measured, e.g. a refusal) as JSON null."""
+    return {k: (None if isinstance(v, float) and not np.isfinite(v) else v)
+            for k, v in record.items()}
+
+
+def build_execute_diagram(scenario: Scenario, config: ExecutorConfig | None = None,
+                          meshcat=None, affordances=None):
+    """Station + executor; returns ``(diagram, station, executor, handles)``."""
+    config = config or load_executor_config()
+    builder = DiagramBuilder()
+    station, handles = build_station(scenario, meshcat=meshcat)
+    builder.AddNamedSystem("station", station)
+    planner = PrimitivePlanner(PlanningWorld(scenario), affordances or load_affordances(),
+                               config)
+    executor = builder.AddNamedSystem("executor", PrimitiveExecutor(planner, handles, config))
+    builder.Connect(station.GetOutputPort("body_poses"), executor.GetInputPort("body_poses"))
+    builder.Connect(station.GetOutputPort("arm.state"), executor.GetInputPort("arm_state"))
+    builder.Connect(station.GetOutputPort("gripper.state"),
+                    executor.GetInputPort("gripper_state"))
+    builder.Connect(station.GetOutputPort("grasp.state"), executor.GetInputPort("grasp_state"))
+    builder.Connect(executor.GetOutputPort("arm_desired_state"),
+                    station.GetInputPort("arm.desired_state"))
+    builder.Connect(executor.GetOutputPort("gripper_command"),
+                    station.GetInputPort("gripper.command"))
+    builder.Connect(executor.GetOutputPort("grasp_command"),
+                    station.GetInputPort("grasp.command"))
+    for name in ("pair_probabilities", "target_names", "subverb", "gaze_point", "buttons"):
+        builder.ExportInput(executor.GetInputPort(name), f"intent.{name}")
+    for name in ("mode", "current_primitive", "last_refusal", "records"):
+        builder.ExportOutput(executor.GetOutputPort(name), f"executor.{name}")
+    diagram = builder.Build()
+    diagram.set_name(f"execute_{scenario.name}")
+    return diagram, station, executor, handles
+
+
+def set_down_gaze_point(scenario: Scenario, held: str) -> np.ndarray:
+    """Where the script looks to set ``held`` down: where it stood at the start (a lid or
+    cap: beside its container)."""
+    placement = {p.name: p for p in scenario.objects}[held]
+    X_WO = object_poses(scenario)
+    if placement.seated_on:
+        p = X_WO[placement.seated_on][:3, 3].copy()
+        p[:2] += LID_SPOT_OFFSET_M
+        return p
+    return X_WO[held][:3, 3].copy()
+
+
+def set_intent(diagram, context, step: IntentStep | None, gaze_point=None) -> None:
+    """Fixes the intent inputs: ``step``'s pair at probability 1 (None: nothing intended)."""
+    p = np.zeros((len(VERBS), TARGET_SLOTS))
+    names = ("",) * TARGET_SLOTS
+    if step is not None:
+        p[VERBS.index(step.verb), 0] = 1.0
+        names = (step.target,) + ("",) * (TARGET_SLOTS - 1)
+    diagram.GetInputPort("intent.pair_probabilities").FixValue(context, p.ravel())
+    diagram.GetInputPort("intent.target_names").FixValue(context, AbstractValue.Make(names))
+    diagram.GetInputPort("intent.subverb").FixValue(
+        context, AbstractValue.Make(step.subverb if step is not None else ""))
+    gaze = np.full(3, np.nan) if gaze_point is None else np.asarray(gaze_point, dtype=float)
+    diagram.GetInputPort("intent.gaze_point").FixValue(context, gaze)
+    diagram.GetInputPort("intent.buttons").FixValue(context, np.zeros(3))
+
+
+def run_intent(scenario: Scenario, steps: list[IntentStep], meshcat=None, config=None,
+               progress=None, stop_on_failure: bool = True) -> ExecuteRun:
+    """Plays ``steps`` through the executor in the station; returns the per-primitive records."""
+    diagram, station, executor, handles = build_execute_diagram(scenario, config, meshcat)
+    simulator = make_simulator(diagram, handles)
+    context = simulator.get_mutable_context()
+    set_intent(diagram, context, None)
+    simulator.Initialize()
+    records_port = diagram.GetOutputPort("executor.records")
+    records = []
+    start = time.perf_counter()
+    held = ""
+    for k, step in enumerate(steps):
+        gaze = set_down_gaze_point(scenario, held) if step.verb == "set_down" and held else None
+        set_intent(diagram, context, step, gaze)
+        t_end = context.get_time() + STEP_TIMEOUT_S
+        count = len(records)
+        while len(records_port.Eval(context)) == count and context.get_time() < t_end:
+            simulator.AdvanceTo(context.get_time() + CHUNK_S)
+        records = list(records_port.Eval(context))
+        set_intent(diagram, context, None)
+        simulator.AdvanceTo(context.get_time() + GAP_S)
+        records = list(records_port.Eval(context))
+        if progress is not None:
+            progress(k, step, records[-1] if len(records) > count else None)
+        if len(records) == count:
+            break
+        last = records[-1]
+        held = _held_after(step, last, held)
+        if stop_on_failure and not (last.outcome == "done" and last.post_condition_met):
+            break
+    return ExecuteRun(scenario.name, records, len(steps), context.get_time(),
+                      time.perf_counter() - start)
+
+
+def _held_after(step: IntentStep, record, held: str) -> str:
+    if step.verb == "reach" and record.outcome == "done":
+        return step.target
+    if step.verb == "set_down" and record.outcome == "done":
+        return ""
+    if step.verb == "manipulate" and record.subverb in ("close", "screw"):
+        return ""
+    return held
+
+
+def activity_steps(primitives) -> list[IntentStep]:
+    """Intent steps from an activity's primitives (``human.activity.Primitive`` objects)."""
+    steps = []
+    for p in primitives:
+        target = TABLE if p.verb == "set_down" else p.target
+        steps.append(IntentStep(p.verb, target, p.subverb))
+    return steps
+

@@ -1,0 +1,348 @@
+"""The PrimitiveExecutor LeafSystem: recognised verb-target pairs in, arm and gripper commands out.
+
+A thin wrapper: the mode machine is ``modes.advance`` (pure), the planning is
+``primitives.PrimitivePlanner`` (pure but for its cached planning scenes), the stage logic is
+``advance_stage`` below (pure), the post-conditions are ``postconditions`` (pure). The
+system's only state is one abstract ``ExecutorState`` value in its Context, replaced (never
+mutated) by a periodic unrestricted update every ``config.period_s``.
+"""
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from gaze_autonomy.autonomy import postconditions
+from gaze_autonomy.autonomy.config import ExecutorConfig
+from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
+from gaze_autonomy.autonomy.primitives import Plan, PrimitivePlanner, PrimitiveRequest
+from gaze_autonomy.autonomy.trajectory import JointState, JointTrajectory, plan_stop
+from gaze_autonomy.autonomy.world import WorldSnapshot
+from gaze_autonomy.errors import SceneError
+from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.scene.arm import GRIPPER_STROKE_M
+
+# A motion stage ends once the arm is within this of the trajectory's end (or after the wait).
+SETTLE_TOL_RAD = 0.002
+SETTLE_MAX_S = 0.5
+RELEASED_WIDTH_M = 0.07
+TARGET_SLOTS = 4
+
+
+@dataclass(frozen=True)
+class PrimitiveRecord:
+    """One primitive the executor planned (or refused) and what came of it."""
+
+    verb: str
+    target: str
+    subverb: str
+    held: str
+    outcome: str  # "done" | "aborted" | "refused"
+    post_condition_met: bool
+    detail: str
+    planned_s: float = 0.0
+    executed_s: float = 0.0
+    ik_attempts: int = 0
+    min_clearance_m: float = float("nan")
+    plan_ms: float = 0.0
+    t_start_s: float = 0.0
+    t_end_s: float = 0.0
+    # The plan that ran (None for a refusal): for inspection, not for JSON.
+    plan: object = field(default=None, compare=False, repr=False)
+
+    @property
+    def label(self) -> str:
+        sub = f" ({self.subverb})" if self.subverb else ""
+        return f"{self.verb} {self.target}{sub}"
+
+
+@dataclass(frozen=True)
+class ExecutorState:
+    modes: ModeState = field(default_factory=ModeState)
+    plan: Plan | None = None
+    stage: int = 0
+    stage_start_s: float = 0.0
+    trajectory: JointTrajectory | None = None
+    hold_q: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    gripper_width_m: float = GRIPPER_STROKE_M
+    grasp_target: int = -1
+    monitor: tuple = ()
+    primitive_start_s: float = 0.0
+    records: tuple = ()
+    last_refusal: str = ""
+
+    def __deepcopy__(self, memo):
+        # Immutable by convention (every update makes a new one with ``replace``), so a cloned
+        # Context may share it; ruckig's trajectories inside cannot be copied anyway.
+        return self
+
+
+@dataclass(frozen=True)
+class StageInputs:
+    t_s: float
+    q: np.ndarray
+    held_index: int
+    gripper_width_m: float
+
+
+def commanded(state: ExecutorState, t_s: float) -> JointState:
+    """The commanded joint state at ``t_s``: the trajectory's, or at rest where it holds."""
+    if state.trajectory is not None:
+        return state.trajectory.value(t_s)
+    return JointState.at_rest(state.hold_q)
+
+
+def start_stage(state: ExecutorState, k: int, t_s: float, object_index) -> ExecutorState:
+    """State with stage ``k`` of the active plan begun at ``t_s``."""
+    stage = state.plan.stages[k]
+    trajectory = stage.trajectory.shifted(t_s) if stage.trajectory is not None else None
+    hold_q = commanded(state, t_s).q if trajectory is None else state.hold_q
+    grasp = object_index(stage.grasp_target) if stage.grasp_target else (
+        -1 if stage.kind == "release" else state.grasp_target)
+    return replace(state, stage=k, stage_start_s=t_s, trajectory=trajectory, hold_q=hold_q,
+                   gripper_width_m=stage.gripper_width_m, grasp_target=grasp)
+
+
+def advance_stage(state: ExecutorState, inputs: StageInputs, object_index):
+    """(state, status, reason): the running stage's progress; status running/finished/failed."""
+    plan = state.plan
+    stage = plan.stages[state.stage]
+    t = inputs.t_s
+    elapsed = t - state.stage_start_s
+    done = False
+    if stage.kind == "motion":
+        end = state.trajectory.end_s
+        error = float(np.max(np.abs(inputs.q - state.trajectory.final.q)))
+        done = t >= end and (error <= SETTLE_TOL_RAD or t >= end + SETTLE_MAX_S)
+    elif stage.kind == "close":
+        if inputs.held_index == object_index(stage.grasp_target):
+            done = True
+        elif elapsed > stage.timeout_s:
+            return state, "failed", f"the grasp of '{stage.grasp_target}' did not take hold"
+    elif stage.kind == "release":
+        done = inputs.gripper_width_m >= RELEASED_WIDTH_M or elapsed > stage.timeout_s
+    if not done:
+        return state, "running", ""
+    if state.stage + 1 < len(plan.stages):
+        return start_stage(state, state.stage + 1, t, object_index), "running", ""
+    return state, "finished", ""
+
+
+class PrimitiveExecutor(LeafSystem):
+    """Carries out the recognised primitive: plans it, runs it, checks its post-condition.
+
+    Input ports:
+      - ``pair_probabilities`` (4·S): P(verb, target slot), verb-major in the order
+        reach, move, set_down, manipulate; S = ``target_slots`` (default 4: Object 1-3 and
+        the support surface).
+      - ``target_names`` (abstract tuple of S str): the object in each slot ('table' for the
+        support surface, '' for an empty slot).
+      - ``subverb`` (abstract str): a manipulate subverb hint ('' none: the affordance
+        table's first that fits).
+      - ``gaze_point`` (3): the gaze ray's hit on the table (world, m); NaN when none.
+      - ``body_poses`` (abstract): the station plant's body poses.
+      - ``arm_state`` (14), ``gripper_state`` (2), ``grasp_state`` (1): the station's.
+      - ``buttons`` (3): confirm, veto, stop (pressed > 0.5).
+    Output ports:
+      - ``arm_desired_state`` (14), ``gripper_command`` (1), ``grasp_command`` (1): to the
+        station (or through a safety monitor).
+      - ``mode`` (1): the ``Mode`` value; ``current_primitive`` (abstract str);
+        ``last_refusal`` (abstract str); ``records`` (abstract tuple of PrimitiveRecord).
+    """
+
+    def __init__(self, planner: PrimitivePlanner, handles, config: ExecutorConfig,
+                 target_slots: int = TARGET_SLOTS, q_initial=None):
+        super().__init__()
+        self._planner = planner
+        self._config = config
+        self._slots = int(target_slots)
+        self._object_names = tuple(handles.object_names)
+        self._object_bodies = [int(b.index()) for b in handles.object_bodies]
+        frame = handles.gripper_grasp_frame
+        self._gripper_body = int(frame.body().index())
+        self._X_BG = frame.GetFixedPoseInBodyFrame().GetAsMatrix4()
+        q0 = handles.q_home_rad if q_initial is None else np.asarray(q_initial, dtype=float)
+        plant = handles.plant
+
+        self._probabilities = self.DeclareVectorInputPort(
+            "pair_probabilities", len(VERBS) * self._slots)
+        self._targets = self.DeclareAbstractInputPort(
+            "target_names", AbstractValue.Make(("",) * self._slots))
+        self._subverb = self.DeclareAbstractInputPort("subverb", AbstractValue.Make(""))
+        self._gaze = self.DeclareVectorInputPort("gaze_point", 3)
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", plant.get_body_poses_output_port().Allocate())
+        self._arm = self.DeclareVectorInputPort("arm_state", 14)
+        self._gripper = self.DeclareVectorInputPort("gripper_state", 2)
+        self._grasp = self.DeclareVectorInputPort("grasp_state", 1)
+        self._buttons = self.DeclareVectorInputPort("buttons", 3)
+
+        self._state_index = self.DeclareAbstractState(
+            AbstractValue.Make(ExecutorState(hold_q=q0)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.period_s, 0.0, self._update)
+
+        self.DeclareVectorOutputPort("arm_desired_state", 14, self._calc_arm,
+                                     {self.time_ticket(), self.abstract_state_ticket(
+                                         self._state_index)})
+        self.DeclareVectorOutputPort("gripper_command", 1, self._calc_gripper,
+                                     {self.abstract_state_ticket(self._state_index)})
+        self.DeclareVectorOutputPort("grasp_command", 1, self._calc_grasp,
+                                     {self.abstract_state_ticket(self._state_index)})
+        self.DeclareVectorOutputPort("mode", 1, self._calc_mode,
+                                     {self.abstract_state_ticket(self._state_index)})
+        self.DeclareAbstractOutputPort("current_primitive", lambda: AbstractValue.Make(""),
+                                       self._calc_primitive,
+                                       {self.abstract_state_ticket(self._state_index)})
+        self.DeclareAbstractOutputPort("last_refusal", lambda: AbstractValue.Make(""),
+                                       self._calc_refusal,
+                                       {self.abstract_state_ticket(self._state_index)})
+        self.DeclareAbstractOutputPort("records", lambda: AbstractValue.Make(()),
+                                       self._calc_records,
+                                       {self.abstract_state_ticket(self._state_index)})
+
+    # --- helpers ------------------------------------------------------------------------------
+    def _object_index(self, name: str) -> int:
+        if name not in self._object_names:
+            raise SceneError(f"'{name}' is not a station object; objects: {self._object_names}")
+        return self._object_names.index(name)
+
+    def _observe(self, context):
+        poses = self._poses.Eval(context)
+        X_WO = {n: poses[b].GetAsMatrix4() for n, b in zip(self._object_names,
+                                                            self._object_bodies, strict=True)}
+        held_index = int(round(self._grasp.Eval(context)[0]))
+        held = self._object_names[held_index] if held_index >= 0 else ""
+        X_WG = poses[self._gripper_body].GetAsMatrix4() @ self._X_BG
+        return X_WO, held, held_index, X_WG
+
+    def _probability_dict(self, context) -> dict:
+        p = np.asarray(self._probabilities.Eval(context), dtype=float).reshape(len(VERBS),
+                                                                               self._slots)
+        names = self._targets.Eval(context)
+        out = {}
+        for i, verb in enumerate(VERBS):
+            for j, target in enumerate(names):
+                if target:
+                    key = (verb, target)
+                    value = p[i, j] if np.isfinite(p[i, j]) else 0.0
+                    out[key] = max(out.get(key, 0.0), float(value))
+        return out
+
+    def _snapshot(self, context, state: ExecutorState, t: float) -> WorldSnapshot:
+        X_WO, held, _, X_WG = self._observe(context)
+        cmd = commanded(state, t)
+        X_GO = np.linalg.inv(X_WG) @ X_WO[held] if held else None
+        return WorldSnapshot(q=cmd.q, v=cmd.v, a=cmd.a, object_poses_W=X_WO, held=held,
+                             X_GO=X_GO, gripper_width_m=float(self._gripper.Eval(context)[0]))
+
+    def _record(self, state: ExecutorState, outcome, met, detail, t) -> PrimitiveRecord:
+        plan = state.plan
+        return PrimitiveRecord(
+            verb=plan.request.verb, target=plan.request.target, subverb=plan.subverb,
+            held=plan.held, outcome=outcome, post_condition_met=met, detail=detail,
+            planned_s=plan.planned_s, executed_s=t - state.primitive_start_s,
+            ik_attempts=plan.ik_attempts, min_clearance_m=plan.min_clearance_m,
+            plan_ms=plan.plan_ms, t_start_s=state.primitive_start_s, t_end_s=t, plan=plan,
+        )
+
+    # --- the update ---------------------------------------------------------------------------
+    def _update(self, context, discrete_or_state):
+        state: ExecutorState = context.get_abstract_state(self._state_index).get_value()
+        new = self._next_state(context, state)
+        discrete_or_state.get_mutable_abstract_state(self._state_index).set_value(new)
+
+    def _next_state(self, context, state: ExecutorState) -> ExecutorState:
+        t = context.get_time()
+        buttons = np.asarray(self._buttons.Eval(context)) > 0.5
+        probabilities = self._probability_dict(context)
+        X_WO, held, held_index, _ = self._observe(context)
+        q = np.asarray(self._arm.Eval(context)[:7])
+        modes = state.modes
+        plan_ok, plan_reason, plan = None, "", None
+        if modes.mode == Mode.PLANNING:
+            verb, target = modes.active
+            gaze = tuple(self._gaze.Eval(context))
+            request = PrimitiveRequest(verb, target, self._subverb.Eval(context), gaze)
+            result = self._planner.plan(self._snapshot(context, state, t), request)
+            plan_ok = isinstance(result, Plan)
+            plan = result if plan_ok else None
+            plan_reason = "" if plan_ok else result.reason
+            if not plan_ok:
+                record = PrimitiveRecord(verb, target, request.subverb, held, "refused", False,
+                                         result.reason, ik_attempts=result.ik_attempts,
+                                         plan_ms=result.plan_ms, t_start_s=t, t_end_s=t)
+                state = replace(state, records=state.records + (record,),
+                                last_refusal=result.reason)
+        execution, execution_reason, retargetable = "running", "", False
+        if modes.mode == Mode.EXECUTING and state.plan is not None:
+            monitor = dict(state.monitor)
+            if state.plan.stages[state.stage].monitored:
+                postconditions.monitor(state.plan.post,
+                                       postconditions.Observation(X_WO, held), monitor)
+            state = replace(state, monitor=tuple(monitor.items()))
+            state, execution, execution_reason = advance_stage(
+                state, StageInputs(t, q, held_index, float(self._gripper.Eval(context)[0])),
+                self._object_index)
+            retargetable = state.plan.stages[state.stage].retargetable
+        new_modes = advance(modes, ModeInputs(
+            t_s=t, probabilities=probabilities, confirm=bool(buttons[0]), veto=bool(buttons[1]),
+            stop=bool(buttons[2]), plan_ok=plan_ok, plan_reason=plan_reason,
+            execution=execution, execution_reason=execution_reason, retargetable=retargetable,
+        ), self._config)
+        state = replace(state, modes=new_modes)
+
+        if modes.mode == Mode.PLANNING and new_modes.mode == Mode.EXECUTING:
+            state = replace(state, plan=plan, monitor=(), primitive_start_s=t)
+            state = start_stage(state, 0, t, self._object_index)
+        elif modes.mode == Mode.EXECUTING and new_modes.mode == Mode.DONE:
+            met, detail = postconditions.check(state.plan.post,
+                                               postconditions.Observation(X_WO, held),
+                                               dict(state.monitor))
+            state = replace(state, records=state.records + (
+                self._record(state, "done", met, detail, t),))
+        elif new_modes.mode == Mode.ABORTED and modes.mode in (Mode.EXECUTING, Mode.PLANNING):
+            reason = new_modes.reason
+            if state.plan is not None and modes.mode == Mode.EXECUTING:
+                state = replace(state, records=state.records + (
+                    self._record(state, "aborted", False, reason, t),))
+            # A jerk-limited stop from where the command is now; the gripper keeps what it
+            # holds (an aborted primitive never lets go in the air).
+            stop = plan_stop(commanded(state, t), self._planner.limits).shifted(t)
+            state = replace(state, trajectory=stop, hold_q=stop.final.q)
+        elif modes.mode == Mode.EXECUTING and new_modes.mode == Mode.PLANNING:
+            pass  # retarget: keep moving; the next update plans from the commanded state
+        return state
+
+    # --- outputs ------------------------------------------------------------------------------
+    def _state(self, context) -> ExecutorState:
+        return context.get_abstract_state(self._state_index).get_value()
+
+    def _calc_arm(self, context, output):
+        cmd = commanded(self._state(context), context.get_time())
+        output.SetFromVector(np.concatenate([cmd.q, cmd.v]))
+
+    def _calc_gripper(self, context, output):
+        output.SetFromVector([self._state(context).gripper_width_m])
+
+    def _calc_grasp(self, context, output):
+        output.SetFromVector([float(self._state(context).grasp_target)])
+
+    def _calc_mode(self, context, output):
+        output.SetFromVector([float(self._state(context).modes.mode.value)])
+
+    def _calc_primitive(self, context, output):
+        state = self._state(context)
+        active = state.modes.active
+        text = "" if active is None else f"{active[0]} {active[1]}"
+        if state.plan is not None and state.plan.subverb and state.modes.mode == Mode.EXECUTING:
+            text += f" ({state.plan.subverb})"
+        output.set_value(text)
+
+    def _calc_refusal(self, context, output):
+        output.set_value(self._state(context).last_refusal)
+
+    def _calc_records(self, context, output):
+        output.set_value(self._state(context).records)
+
+

@@ -1,0 +1,141 @@
+"""The executor's mode machine: a pure function (state, inputs, config) -> state.
+
+idle -> armed (one verb-target pair at or above ``threshold`` for ``dwell_s``; a pair counts
+as gone only below ``threshold - hysteresis``) -> planning (at once, or on the operator's
+confirm when ``confirm_required``) -> executing -> done / aborted. A refused plan returns to
+idle with its reason. A veto drops an armed pair; veto or stop during planning or execution
+aborts. While a reach is in its approach transit a different reach target that has dwelt
+above threshold re-plans it (``retarget``). A pair that fired must fall below
+``threshold - hysteresis`` before it can fire again, so a steady high probability triggers
+a primitive once.
+
+NaN probabilities count as 0 (no pair is above threshold), so bad input gives no motion.
+"""
+
+import math
+from dataclasses import dataclass, replace
+from enum import Enum
+
+from gaze_autonomy.autonomy.config import ExecutorConfig
+
+
+class Mode(Enum):
+    IDLE = 0
+    ARMED = 1
+    PLANNING = 2
+    EXECUTING = 3
+    DONE = 4
+    ABORTED = 5
+
+
+WAITING = (Mode.IDLE, Mode.DONE, Mode.ABORTED)
+
+
+@dataclass(frozen=True)
+class ModeState:
+    mode: Mode = Mode.IDLE
+    # The pair dwelling above threshold now, and since when.
+    candidate: tuple | None = None
+    candidate_since_s: float = 0.0
+    # The pair being planned or executed.
+    active: tuple | None = None
+    # Pairs that fired (or were vetoed) and have not yet fallen below threshold - hysteresis.
+    spent: frozenset = frozenset()
+    retarget: bool = False
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class ModeInputs:
+    t_s: float
+    # (verb, target) -> probability.
+    probabilities: dict
+    confirm: bool = False
+    veto: bool = False
+    stop: bool = False
+    # The planner's answer for the pair in PLANNING: None (not planned yet), True, False.
+    plan_ok: bool | None = None
+    plan_reason: str = ""
+    # Execution status while EXECUTING: "running", "finished", "failed".
+    execution: str = "running"
+    execution_reason: str = ""
+    # Whether the running stage may be replanned toward a new reach target.
+    retargetable: bool = False
+
+
+def _clean(probabilities: dict) -> dict:
+    return {k: (0.0 if (p is None or not math.isfinite(p)) else float(p))
+            for k, p in probabilities.items()}
+
+
+def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig,
+                     exclude=None) -> ModeState:
+    """Updates the dwelling candidate and the spent set from the probabilities."""
+    low = config.threshold - config.hysteresis
+    spent = frozenset(k for k in state.spent if p.get(k, 0.0) >= low)
+    candidate, since = state.candidate, state.candidate_since_s
+    if candidate is not None and p.get(candidate, 0.0) < low:
+        candidate = None
+    eligible = {k: v for k, v in p.items()
+                if v >= config.threshold and k not in spent and k != exclude}
+    if eligible:
+        best = max(eligible, key=eligible.get)
+        if candidate is None or (best != candidate and eligible[best] > p.get(candidate, 0.0)):
+            candidate, since = best, t
+    return replace(state, candidate=candidate, candidate_since_s=since, spent=spent)
+
+
+def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> ModeState:
+    """The next mode state. Pure: no side effects, the same answer for the same arguments."""
+    p = _clean(inputs.probabilities)
+    t = inputs.t_s
+    mode = state.mode
+
+    if mode in (Mode.PLANNING, Mode.EXECUTING) and (inputs.stop or inputs.veto):
+        why = "stop" if inputs.stop else "veto"
+        return replace(state, mode=Mode.ABORTED, reason=f"{why} pressed", retarget=False,
+                       candidate=None)
+
+    if mode == Mode.PLANNING:
+        if inputs.plan_ok is None:
+            return state
+        if inputs.plan_ok:
+            return replace(state, mode=Mode.EXECUTING, retarget=False, reason="")
+        return replace(state, mode=Mode.IDLE, reason=inputs.plan_reason, retarget=False)
+
+    if mode == Mode.EXECUTING:
+        if inputs.execution == "finished":
+            return replace(state, mode=Mode.DONE, reason=inputs.execution_reason)
+        if inputs.execution == "failed":
+            return replace(state, mode=Mode.ABORTED, reason=inputs.execution_reason)
+        tracked = _track_candidate(state, p, t, config, exclude=state.active)
+        new = tracked.candidate
+        if (config.allow_retarget and inputs.retargetable and new is not None
+                and state.active is not None and state.active[0] == "reach" == new[0]
+                and new != state.active
+                and t - tracked.candidate_since_s >= config.dwell_s - 1e-9):
+            return replace(tracked, mode=Mode.PLANNING, active=new, candidate=None,
+                           spent=tracked.spent | {new}, retarget=True)
+        return tracked
+
+    if mode == Mode.ARMED:
+        tracked = _track_candidate(state, p, t, config)
+        if inputs.veto or inputs.stop:
+            spent = tracked.spent | ({state.candidate} if state.candidate else set())
+            return replace(tracked, mode=Mode.IDLE, candidate=None, spent=frozenset(spent),
+                           reason="veto pressed" if inputs.veto else "stop pressed")
+        if tracked.candidate != state.candidate:
+            return replace(tracked, mode=Mode.IDLE)
+        if config.confirm_required and not inputs.confirm:
+            return tracked
+        return replace(tracked, mode=Mode.PLANNING, active=state.candidate, candidate=None,
+                       spent=tracked.spent | {state.candidate})
+
+    # IDLE, DONE, ABORTED: wait for a pair to dwell above threshold.
+    tracked = _track_candidate(state, p, t, config)
+    if inputs.stop:
+        return replace(tracked, candidate=None)
+    if (tracked.candidate is not None
+            and t - tracked.candidate_since_s >= config.dwell_s - 1e-9):
+        return replace(tracked, mode=Mode.ARMED)
+    return tracked

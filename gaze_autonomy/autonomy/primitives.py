@@ -1,0 +1,849 @@
+"""The action primitives as plans: IK goals chained into ruckig trajectories and gripper stages.
+
+``PrimitivePlanner.plan(snapshot, request)`` turns a (verb, target[, subverb, gaze point])
+request and what the executor knows now into a ``Plan``: an ordered list of ``Stage``s (a
+joint trajectory, a gripper close that must end in a grasp, a release) and the
+``PostCondition`` that says, in the simulated world, whether the primitive did what it is for.
+A request that is not allowed (a reach with a full gripper, a pair not in the affordance
+table, a goal IK cannot reach, a set-down spot off the table) gives a ``Refusal`` with its
+reason and no motion; planning never raises for bad input.
+
+The primitives (see autonomy/README.md for the geometry and why):
+- reach: transit to a pre-grasp 8 cm back along the grasp frame's approach axis, approach
+  along it, close, grasp.  Post-condition: the target is held.
+- move: lift the held object to a carry height over everything, transit, descend onto the
+  goal the affordance table names (spoon bowl into a container, pour point over a mouth, lid
+  above its seat, nozzle facing a target).  Post-condition: held, within 1 cm / 10° of the goal.
+- set down: the free table spot nearest the gaze point, upright, 3 mm above the top; release;
+  retreat.  Post-condition: upright on the table within 2 cm of the spot, released.
+- manipulate: stir (circles inside the container), scoop (dip, drag, lift), drop (roll the
+  spoon over and back), pour (tilt about the pour point and return), spray (tilt the nozzle
+  onto the target and return), open/unscrew (twist, lift), lift, close/insert/screw (lower
+  onto the seat, twist, release when the lid stays).
+"""
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from gaze_autonomy.autonomy import geometry as geo
+from gaze_autonomy.autonomy.config import AffordanceTable, ExecutorConfig
+from gaze_autonomy.autonomy.ik import (
+    DEFAULT_ANGLE_TOL_RAD,
+    GRIPPER,
+    IkGoal,
+    pose_goal,
+    solve_ik,
+)
+from gaze_autonomy.autonomy.trajectory import (
+    JointLimits,
+    JointState,
+    JointTrajectory,
+    PlanningError,
+    gen3_planning_limits,
+    plan_joint_path,
+    retime_for_tool_speed,
+)
+from gaze_autonomy.autonomy.world import PlanningWorld, WorldSnapshot
+from gaze_autonomy.errors import allowed
+from gaze_autonomy.scene.arm import GRIPPER_STROKE_M
+from gaze_autonomy.scene.catalogue import SUPPORT_SURFACE_NAME, TABLE_TOP_SIZE_M, object_spec
+
+VERBS = ("reach", "move", "set_down", "manipulate")
+TABLE = SUPPORT_SURFACE_NAME
+
+PRE_GRASP_M = 0.08           # pre-grasp distance back along the approach axis
+CARRY_MARGIN_M = 0.05        # carried object's lowest point above the tallest other object
+TRANSIT_CLEARANCE_M = 0.008  # IK clearance of transit goals
+CONTACT_CLEARANCE_M = 0.0005  # IK clearance of goals next to what they touch
+PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is refused
+SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
+SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
+TABLE_EDGE_MARGIN_M = 0.03
+SPOON_DEPTH_BELOW_RIM_M = 0.04
+SPOON_TILT_RAD = np.deg2rad(30.0)
+STIR_RADIUS_M = 0.010
+STIR_CIRCLES = 2
+STIR_POINTS_PER_CIRCLE = 8
+SCOOP_DEPTHS_M = (0.02, 0.012, 0.006)
+DROP_ROLL_DEG = 45.0
+POUR_TILT_RAD = {"pitcher": np.deg2rad(60.0), "spray_bottle": np.deg2rad(75.0)}
+POUR_POINT = {"pitcher": ("spout", (-1.0, 0.0, 0.0)), "spray_bottle": ("lid_seat", (1.0, 0, 0))}
+POUR_HOLD_S = 0.8
+POUR_ABOVE_RIM_M = 0.03
+SPRAY_DISTANCE_M = 0.20
+SPRAY_HOLD_S = 1.0
+ABOVE_SEAT_M = 0.03
+TWIST_RAD = np.deg2rad(30.0)
+TWIST_STEP_RAD = np.deg2rad(10.0)
+UNSCREW_RAD = np.deg2rad(-60.0)
+LIFT_OFF_M = 0.05
+SEATED_TOL_M = 0.004
+GRIP_CLOSED_M = 0.0          # commanded width while holding (the fingers squeeze)
+CLOSE_TIMEOUT_S = 2.5
+RELEASE_TIMEOUT_S = 1.5
+
+
+@dataclass(frozen=True)
+class PrimitiveRequest:
+    """What to do: a verb, a target (object name or 'table'), optional subverb and gaze point."""
+
+    verb: str
+    target: str
+    subverb: str = ""
+    gaze_point_W: tuple | None = None
+
+
+@dataclass
+class Stage:
+    """One step of a plan: follow a trajectory, or close/open the gripper and wait."""
+
+    label: str
+    kind: str  # "motion" | "close" | "release" | "hold"
+    trajectory: JointTrajectory | None = None
+    gripper_width_m: float = GRIPPER_STROKE_M
+    grasp_target: str = ""
+    timeout_s: float = 0.0
+    retargetable: bool = False
+    monitored: bool = False
+
+
+@dataclass
+class PostCondition:
+    """What must hold in the simulated world when the primitive ends (see postconditions.py)."""
+
+    kind: str
+    obj: str
+    target: str = ""
+    params: dict = field(default_factory=dict)
+
+
+@dataclass
+class Plan:
+    request: PrimitiveRequest
+    subverb: str
+    held: str
+    stages: list
+    post: PostCondition
+    ik_attempts: int
+    min_clearance_m: float
+    plan_ms: float = 0.0
+
+    @property
+    def planned_s(self) -> float:
+        return sum(s.trajectory.duration for s in self.stages if s.trajectory is not None)
+
+
+@dataclass
+class Refusal:
+    request: PrimitiveRequest
+    reason: str
+    ik_attempts: int = 0
+    plan_ms: float = 0.0
+
+
+class _Refuse(Exception):
+    pass
+
+
+class PrimitivePlanner:
+    """Plans primitives for one scenario (its planning scenes are built once and reused)."""
+
+    def __init__(self, world: PlanningWorld, affordances: AffordanceTable,
+                 config: ExecutorConfig | None = None, limits: JointLimits | None = None,
+                 seed: int = 0):
+        self.world = world
+        self.affordances = affordances
+        self.max_tool_speed_m_s = (config or ExecutorConfig()).max_tool_speed_m_s
+        self.limits = limits or gen3_planning_limits()
+        self.q_home = np.asarray(world.scenario.q_home_rad, dtype=float)
+        self.table_z = float(world.scenario.table.xyz[2])
+        self.table_center = np.asarray(world.scenario.table.xyz[:2], dtype=float)
+        self._rng_seed = seed
+        self._attempts = 0
+
+    # --- public -------------------------------------------------------------------------------
+    def plan(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
+        """A ``Plan`` for ``request`` from ``snapshot``, or a ``Refusal`` with its reason."""
+        start = time.perf_counter()
+        self._attempts = 0
+        try:
+            self._check_request(snapshot, request)
+            plan = getattr(self, f"_plan_{request.verb}")(snapshot, request)
+        except (_Refuse, PlanningError) as e:
+            return Refusal(request, str(e), self._attempts, (time.perf_counter() - start) * 1e3)
+        plan.ik_attempts = self._attempts
+        plan.plan_ms = (time.perf_counter() - start) * 1e3
+        return plan
+
+    # --- checks -------------------------------------------------------------------------------
+    def _check_request(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
+        if request.verb not in VERBS:
+            raise _Refuse(f"verb '{request.verb}' is unknown; verbs: {allowed(VERBS)}")
+        names = self.world.object_names
+        if request.target != TABLE and request.target not in names:
+            raise _Refuse(f"target '{request.target}' is not in the scene; targets: "
+                          f"{allowed([*names, TABLE])}")
+        if not np.all(np.isfinite(snapshot.q)):
+            raise _Refuse("the arm state is not finite")
+        held = snapshot.held
+        if request.verb == "reach":
+            if held:
+                raise _Refuse(f"reach {request.target}: the gripper already holds '{held}'")
+            if request.target == TABLE:
+                raise _Refuse("reach table: the table cannot be grasped")
+        elif not held:
+            raise _Refuse(f"{request.verb} {request.target}: nothing is held")
+        elif request.target == held:
+            raise _Refuse(f"{request.verb} {request.target}: that is the held object")
+        if request.verb == "set_down" and request.target != TABLE:
+            raise _Refuse(f"set_down {request.target}: objects are set down on the table only")
+
+    # --- building blocks ----------------------------------------------------------------------
+    def _seeds(self, q_prev, q_start):
+        rng = np.random.default_rng(self._rng_seed)
+        return np.vstack([q_prev, q_start, self.q_home, q_prev + rng.uniform(-0.5, 0.5, 7)])
+
+    def _ik(self, scene, goal: IkGoal, q_prev, q_start, raise_on_fail=True):
+        result = solve_ik(scene, goal, self._seeds(q_prev, q_start))
+        self._attempts += result.attempts
+        if not result.success and raise_on_fail:
+            raise _Refuse(f"no IK solution: {result.reason}")
+        return result
+
+    def _ik_chain(self, scene, goals, q_start):
+        qs, q_prev = [], q_start
+        for goal in goals:
+            q_prev = self._ik(scene, goal, q_prev, q_start).q
+            qs.append(q_prev)
+        return qs
+
+    def _pose_goals(self, name, frame, poses, min_distance_m, ignore=(), tol_m=0.002,
+                    tol_rad=DEFAULT_ANGLE_TOL_RAD):
+        return [pose_goal(f"{name} {k}", frame, Xp, tol_m=tol_m, tol_rad=tol_rad,
+                          min_distance_m=min_distance_m, ignore_pairs=tuple(ignore))
+                for k, Xp in enumerate(poses)]
+
+    def _via_velocities(self, start_q, qs, limits: JointLimits, speed_fraction: float):
+        """Finite-difference via velocities through ``qs`` (the arm keeps moving at the vias)."""
+        points = np.vstack([start_q, qs])
+        vias = []
+        for k in range(1, len(points) - 1):
+            dq = points[k + 1] - points[k - 1]
+            dt = 2.0 * np.max(np.abs(dq) / (speed_fraction * limits.velocity)) + 1e-9
+            vias.append(np.clip(dq / max(dt, 1e-3), -0.5 * limits.velocity,
+                                0.5 * limits.velocity))
+        return np.array(vias).reshape(-1, 7)
+
+    def _trajectory(self, scene, start: JointState, qs, smooth=False, ignore=(),
+                    label="motion"):
+        """Ruckig through ``qs``, re-timed for the tool speed, checked for penetration."""
+        qs = np.atleast_2d(np.asarray(qs, dtype=float))
+
+        def plan(limits):
+            vias = (self._via_velocities(start.q, qs, limits, 0.5) if smooth and len(qs) > 1
+                    else None)
+            return plan_joint_path(start, qs, limits, vias)
+
+        trajectory, _, _ = retime_for_tool_speed(
+            plan, scene.tool_speed_m_s, self.limits, self.max_tool_speed_m_s, dt_s=0.02
+        )
+        clearance = self._path_clearance(scene, trajectory, qs, ignore)
+        if clearance < -PATH_PENETRATION_M:
+            raise _Refuse(f"{label}: the path passes {-clearance * 1e3:.1f} mm into something")
+        return trajectory, clearance
+
+    def _path_clearance(self, scene, trajectory, waypoints, ignore=(), dt_s=0.05):
+        """The path's clearance: signed distance at its waypoints, and minus the deepest
+        penetration found every ``dt_s`` along it (a penetration query is several times
+        cheaper than a distance query)."""
+        _, q, _, _ = trajectory.sample(dt_s)
+        with scene.ignoring(ignore):
+            depth = max(scene.penetration_m(qk) for qk in q)
+            if depth > 0.0:
+                return -depth
+            return min(scene.clearance_m(qk) for qk in waypoints)
+
+    def _carry_z_offset(self, snapshot: WorldSnapshot, held: str, R_WO, p_from, p_to) -> float:
+        """Height the held object's origin must have to clear the objects near its way from
+        ``p_from`` to ``p_to`` (world xy)."""
+        r_held = geo.footprint_radius_m(held)
+        a, b = np.asarray(p_from[:2]), np.asarray(p_to[:2])
+        tops = [self.table_z]
+        for n, X in snapshot.object_poses_W.items():
+            if n == held:
+                continue
+            c = X[:2, 3]
+            u = np.clip((c - a) @ (b - a) / max((b - a) @ (b - a), 1e-12), 0.0, 1.0)
+            if np.linalg.norm(a + u * (b - a) - c) <= geo.footprint_radius_m(n) + r_held + 0.03:
+                tops.append(geo.highest_z(n, X))
+        return max(tops) + CARRY_MARGIN_M - geo.lowest_z(held, geo.X(R_WO))
+
+    def _carry(self, scene, snapshot, start: JointState, X_WO_goal, ignore_start=(),
+               ignore_goal=(), goal_clearance=TRANSIT_CLEARANCE_M):
+        """Lift the held object, transit above the goal, descend onto it: stages and clearance.
+
+        Straight lines throughout (IK every 2-5 cm, each seeded by the last one).
+        """
+        held = snapshot.held
+        X_WO = scene.X_WO(held, snapshot.q)
+        way = (X_WO[:3, 3], X_WO_goal[:3, 3])
+        z_carry = max(self._carry_z_offset(snapshot, held, X_WO[:3, :3], *way),
+                      self._carry_z_offset(snapshot, held, X_WO_goal[:3, :3], *way),
+                      X_WO[2, 3], X_WO_goal[2, 3])
+        X_lift = X_WO.copy()
+        X_lift[2, 3] = z_carry
+        X_above = X_WO_goal.copy()
+        X_above[2, 3] = z_carry
+        # Straight lines all the way (IK every few cm, each seeded by the last): a joint-space
+        # transit between far-apart poses can swing the held object through its neighbours.
+        lift = geo.interpolate_poses(X_WO, X_lift, 0.03)
+        transit = geo.interpolate_poses(X_lift, X_above, 0.05, np.deg2rad(15.0))
+        descend = geo.interpolate_poses(X_above, X_WO_goal, 0.02)
+        stages, clearances = [], []
+        # The goal itself first: an unreachable goal is refused before the way is planned.
+        final = self._pose_goals("goal", held, [X_WO_goal], goal_clearance, ignore_goal,
+                                 tol_m=0.001, tol_rad=np.deg2rad(1.0))
+        q_goal = self._ik(scene, final[0], start.q, start.q).q
+        q_lift = self._ik_chain(scene, self._pose_goals("lift", held, lift, CONTACT_CLEARANCE_M,
+                                                        ignore_start), start.q)
+        q_transit = self._ik_chain(scene, self._pose_goals("carry", held, transit,
+                                                           TRANSIT_CLEARANCE_M), q_lift[-1])
+        q_down = self._ik_chain(scene, self._pose_goals("descend", held, descend[:-1],
+                                                        CONTACT_CLEARANCE_M, ignore_goal),
+                                q_transit[-1]) + [self._ik(scene, final[0], q_goal, q_goal).q]
+        state = start
+        for label, qs, ignore in (("lift", q_lift, ignore_start), ("transit", q_transit, ()),
+                                  ("descend", q_down, ignore_goal)):
+            trajectory, c = self._trajectory(scene, state, qs, smooth=True, ignore=ignore,
+                                             label=label)
+            stages.append(self._motion(label, trajectory))
+            clearances.append(c)
+            state = trajectory.final
+        down = trajectory
+        return stages, min(clearances), down.final
+
+    def _motion(self, label, trajectory, **kwargs):
+        return Stage(label, "motion", trajectory=trajectory, gripper_width_m=GRIP_CLOSED_M,
+                     **kwargs)
+
+    def _start_state(self, snapshot):
+        return JointState(np.asarray(snapshot.q, dtype=float), np.asarray(snapshot.v, dtype=float),
+                          np.asarray(snapshot.a, dtype=float))
+
+    # --- reach --------------------------------------------------------------------------------
+    def _plan_reach(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
+        target = request.target
+        scene = self.world.posed(snapshot)
+        start = self._start_state(snapshot)
+        X_WO = snapshot.object_poses_W[target]
+        reasons = []
+        for frame in geo.grasp_frame_names(target):
+            X_WF = X_WO @ geo.frame_in_object(target, frame)
+            X_pre = X_WF @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
+            try:
+                pre = self._ik(scene, pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
+                                                min_distance_m=TRANSIT_CLEARANCE_M),
+                               snapshot.q, snapshot.q).q
+                line = geo.interpolate_poses(X_pre, X_WF, 0.02)
+                approach = self._ik_chain(scene, self._pose_goals(
+                    f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M) + [
+                    pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
+                              tol_rad=np.deg2rad(1.0), min_distance_m=CONTACT_CLEARANCE_M)],
+                    pre)
+            except _Refuse as e:
+                reasons.append(f"{frame}: {e}")
+                continue
+            stages, clearance = self._reach_stages(scene, start, pre, approach, target)
+            post = PostCondition("grasped", target)
+            return Plan(request, "", "", stages, post, 0, clearance)
+        raise _Refuse(f"reach {target}: " + "; ".join(reasons))
+
+    def _reach_stages(self, scene, start, q_pre, approach, target):
+        try:
+            transit, c1 = self._trajectory(scene, start, [q_pre], label="transit")
+        except _Refuse:
+            # Over the top: up from where the gripper is, then down onto the pre-grasp.
+            X_up = geo.translated(scene.X_WG(start.q), (0, 0, 0.12))
+            X_pre_up = geo.translated(scene.X_WG(q_pre), (0, 0, 0.12))
+            vias = self._ik_chain(scene, self._pose_goals("over", GRIPPER, [X_up, X_pre_up],
+                                                          TRANSIT_CLEARANCE_M), start.q)
+            transit, c1 = self._trajectory(scene, start, [*vias, q_pre], label="transit")
+        approach_traj, c2 = self._trajectory(scene, transit.final, approach, smooth=True,
+                                             label="approach")
+        stages = [
+            Stage("transit", "motion", transit, GRIPPER_STROKE_M, retargetable=True),
+            Stage("approach", "motion", approach_traj, GRIPPER_STROKE_M),
+            Stage("close", "close", None, GRIP_CLOSED_M, grasp_target=target,
+                  timeout_s=CLOSE_TIMEOUT_S),
+        ]
+        return stages, min(c1, c2)
+
+    # --- move ---------------------------------------------------------------------------------
+    def _plan_move(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
+        held, target = snapshot.held, request.target
+        goal_kind = self.affordances.move_goal(held, target)
+        if goal_kind is None:
+            raise _Refuse(f"move {held} to {target}: not in the affordance table")
+        scene = self.world.posed(snapshot)
+        start = self._start_state(snapshot)
+        X_WT = snapshot.object_poses_W[target]
+        X_WO_now = scene.X_WO(held, snapshot.q)
+        ignore_start = self._resting_pairs(snapshot, held)
+        ignore_goal = ()
+        reasons = []
+        for X_goal in self._move_goal_candidates(goal_kind, snapshot, held, target, X_WT,
+                                                 X_WO_now):
+            try:
+                stages, clearance, _ = self._carry(scene, snapshot, start, X_goal, ignore_start,
+                                                   ignore_goal)
+            except _Refuse as e:
+                reasons.append(str(e))
+                continue
+            post = PostCondition("held_at", held, target, {"X_WO": X_goal})
+            return Plan(request, "", held, stages, post, 0, clearance)
+        raise _Refuse(f"move {held} to {target} ({goal_kind}): " + "; ".join(reasons[:3]))
+
+    def _resting_pairs(self, snapshot, held):
+        """Pairs the held object touches where it rests now (the table, its container)."""
+        pairs = [(held, TABLE)]
+        fits_on = object_spec(held).fits_on
+        if fits_on and fits_on in snapshot.object_poses_W:
+            pairs.append((held, fits_on))
+        return tuple(pairs)
+
+    def _move_goal_candidates(self, kind, snapshot, held, target, X_WT, X_WO_now):
+        yaw_now = geo.yaw_rad(X_WO_now)
+        if kind == "spoon_into":
+            r, rim = geo.mouth(target)
+            p_bowl = geo.frame_in_object("spoon", "bowl")[:3, 3]
+            p_goal = (X_WT @ np.array([0.0, 0.0, rim - SPOON_DEPTH_BELOW_RIM_M, 1.0]))[:3]
+            # Spoon hanging bowl-down, tilted toward the arm side, turned in 45° steps.
+            for dyaw in np.deg2rad([0, 45, -45, 90, -90, 135, -135, 180]):
+                R = geo.Rz(yaw_now + dyaw) @ geo.rotation((0, 1, 0), np.pi / 2 - SPOON_TILT_RAD)
+                X_goal = geo.X(R)
+                X_goal[:3, 3] = p_goal - R @ p_bowl
+                yield X_goal
+        elif kind == "spout_over":
+            point, _ = POUR_POINT[held]
+            p_PO = geo.frame_in_object(held, point)[:3, 3]
+            _, rim = geo.mouth(target)
+            lift = max(0.0, geo.highest_z(target, X_WT) - X_WT[2, 3]) + POUR_ABOVE_RIM_M
+            p_goal = (X_WT @ np.array([0.0, 0.0, 0.0, 1.0]))[:3]
+            for dyaw in np.deg2rad([0, 45, -45, 90, -90, 135, -135, 180]):
+                R = geo.Rz(yaw_now + dyaw)
+                X_goal = geo.X(R)
+                X_goal[:3, 3] = p_goal + np.array([0, 0, lift]) - R @ p_PO
+                X_goal[2, 3] = max(X_goal[2, 3], X_WT[2, 3] + rim + POUR_ABOVE_RIM_M)
+                yield X_goal
+        elif kind == "above_seat":
+            X_seat = X_WT @ geo.frame_in_object(target, "lid_seat")
+            for dyaw in np.deg2rad([0, 30, -30, 60, -60, 90, -90]):
+                X_goal = geo.translated(X_seat @ geo.X(geo.Rz(0.0)), (0, 0, ABOVE_SEAT_M))
+                X_goal[:3, :3] = geo.Rz(yaw_now + dyaw)
+                yield X_goal
+        elif kind == "aim_at":
+            nozzle_B = self._nozzle_in_held(snapshot, held)
+            if nozzle_B is None:
+                raise _Refuse(f"move {held} to {target}: the bottle has no sprayer on it")
+            _, d_B = nozzle_B
+            p_T = X_WT[:3, 3]
+            to_arm = np.asarray(self.world.scenario.arm_base.xyz[:2]) - p_T[:2]
+            base = np.arctan2(to_arm[1], to_arm[0])
+            for du in np.deg2rad([0, 30, -30, 60, -60, 90, -90]):
+                u = np.array([np.cos(base + du), np.sin(base + du), 0.0])
+                psi = np.arctan2(-u[1], -u[0]) - np.arctan2(d_B[1], d_B[0])
+                X_goal = geo.X(geo.Rz(psi))
+                X_goal[:3, 3] = p_T + u * SPRAY_DISTANCE_M + np.array([0, 0, 0.04])
+                X_goal[2, 3] = self.table_z + 0.04
+                yield X_goal
+        else:
+            raise _Refuse(f"move goal '{kind}' has no planner")
+
+    def _nozzle_in_held(self, snapshot, held):
+        """The sprayer's nozzle point and direction in the held bottle's frame, if it is on it."""
+        for name, X_WC in snapshot.object_poses_W.items():
+            if object_spec(name).fits_on == held and "nozzle" in object_spec(name).regions:
+                X_WB = snapshot.object_poses_W.get(held)
+                if X_WB is None or not self._seated(snapshot, name, held, X_WB=X_WB):
+                    return None
+                X_BC = np.linalg.inv(X_WB) @ X_WC
+                X_BN = X_BC @ geo.frame_in_object(name, "nozzle")
+                return X_BN[:3, 3], X_BN[:3, 2]
+        return None
+
+    def _seated(self, snapshot, lid, container, X_WB=None):
+        X_WC = snapshot.object_poses_W[container] if X_WB is None else X_WB
+        X_seat = X_WC @ geo.frame_in_object(container, "lid_seat")
+        X_lid = snapshot.object_poses_W[lid]
+        return np.linalg.norm(X_lid[:3, 3] - X_seat[:3, 3]) <= SEATED_TOL_M
+
+    # --- set down -----------------------------------------------------------------------------
+    def _plan_set_down(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
+        held = snapshot.held
+        gaze = request.gaze_point_W
+        if gaze is None or not np.all(np.isfinite(np.asarray(gaze, dtype=float))):
+            raise _Refuse("set_down: no gaze point on the table")
+        gaze = np.asarray(gaze, dtype=float)[:2]
+        if not self._on_table(gaze, 0.0):
+            raise _Refuse(f"set_down: the gaze point {np.round(gaze, 3).tolist()} is off the "
+                          "table top")
+        scene = self.world.posed(snapshot)
+        start = self._start_state(snapshot)
+        X_WO_now = scene.X_WO(held, snapshot.q)
+        reasons = []
+        yaw_now = geo.yaw_rad(X_WO_now)
+        spots = self._free_spots(snapshot, held, gaze, yaw_now)
+        if not spots:
+            raise _Refuse("set_down: no free spot on the table near the gaze point "
+                          f"{np.round(gaze, 3).tolist()}")
+        for spot, yaw in spots[:4]:
+            X_goal = geo.X(geo.Rz(yaw), (spot[0], spot[1], self.table_z + SET_DOWN_LIFT_M))
+            try:
+                stages, clearance, end = self._carry(
+                    scene, snapshot, start, X_goal, self._resting_pairs(snapshot, held),
+                    ((held, TABLE),), goal_clearance=0.001)
+                retreat = self._retreat(scene, end, snapshot)
+            except _Refuse as e:
+                reasons.append(str(e))
+                continue
+            stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
+                                timeout_s=RELEASE_TIMEOUT_S))
+            stages.append(Stage("retreat", "motion", retreat, GRIPPER_STROKE_M))
+            post = PostCondition("placed", held, TABLE,
+                                 {"spot_W": spot, "table_z": self.table_z})
+            return Plan(request, "", held, stages, post, 0, clearance)
+        raise _Refuse("set_down: no free spot near the gaze point could be reached: " +
+                      "; ".join(reasons[:2]))
+
+    def _on_table(self, p_xy, margin):
+        half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - margin
+        return bool(np.all(np.abs(np.asarray(p_xy) - self.table_center) <= half))
+
+    def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
+        """Free (spot (x, y), yaw) on the table nearest the gaze point, nearest first.
+
+        Footprints are the objects' convex hulls seen from above; a spot is free when the
+        held object's footprint there lies on the table (with a margin) and keeps
+        ``SPOT_MARGIN_M`` from every other standing object's footprint.
+        """
+        hull = geo.hull_vertices(held)[:, :2]
+        others = [(geo.hull_vertices(n) @ X[:3, :3].T + X[:3, 3])[:, :2]
+                  for n, X in snapshot.object_poses_W.items() if n != held]
+        offsets = np.arange(-0.25, 0.2501, 0.02)
+        grid = np.array([(gaze_xy[0] + dx, gaze_xy[1] + dy) for dx in offsets for dy in offsets])
+        grid = grid[np.argsort(np.linalg.norm(grid - gaze_xy, axis=1), kind="stable")]
+        half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - TABLE_EDGE_MARGIN_M
+        spots = []
+        for p in grid:
+            for yaw in yaw_now + np.array([0.0, np.pi / 2, np.pi, -np.pi / 2]):
+                footprint = hull @ geo.Rz(yaw)[:2, :2].T + p
+                if np.any(np.abs(footprint - self.table_center) > half):
+                    continue
+                if all(np.min(np.linalg.norm(footprint[:, None] - o[None], axis=2))
+                       >= SPOT_MARGIN_M for o in others):
+                    spots.append((p, float(yaw)))
+                    break
+            if len(spots) >= 6:
+                break
+        return spots
+
+    def _retreat(self, scene, end: JointState, snapshot):
+        X_WG = scene.X_WG(end.q)
+        X_back = X_WG @ geo.X(p=(0, 0, -PRE_GRASP_M))
+        released = {**snapshot.object_poses_W, snapshot.held: scene.X_WO(snapshot.held, end.q)}
+        empty = self.world.posed(WorldSnapshot(end.q, released))
+        qs = self._ik_chain(empty, self._pose_goals("retreat", GRIPPER,
+                                                    geo.interpolate_poses(X_WG, X_back, 0.02),
+                                                    CONTACT_CLEARANCE_M), end.q)
+        trajectory, _ = self._trajectory(empty, end, qs, smooth=True, label="retreat")
+        return trajectory
+
+    # --- manipulate ---------------------------------------------------------------------------
+    def _plan_manipulate(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
+        held, target = snapshot.held, request.target
+        rules = self.affordances.subverbs(held, target)
+        if not rules:
+            raise _Refuse(f"manipulate {target} holding {held}: not in the affordance table")
+        subverb = self._choose_subverb(snapshot, request, rules)
+        scene = self.world.posed(snapshot)
+        start = self._start_state(snapshot)
+        method = getattr(self, f"_manipulate_{subverb}")
+        stages, post, clearance = method(scene, snapshot, start, held, target)
+        return Plan(request, subverb, held, stages, post, 0, clearance)
+
+    def _choose_subverb(self, snapshot, request, rules):
+        names = [r.name for r in rules]
+        held, target = snapshot.held, request.target
+        seated = (object_spec(held).fits_on == target and
+                  self._seated(snapshot, held, target))
+
+        def holds(rule):
+            return (rule.when == "" or (rule.when == "held_seated") == seated)
+
+        if request.subverb:
+            if request.subverb not in names:
+                raise _Refuse(f"manipulate {target} holding {held}: subverb '{request.subverb}'"
+                              f" is not allowed; allowed: {allowed(names)}")
+            rule = rules[names.index(request.subverb)]
+            if not holds(rule):
+                state = "on" if seated else "off"
+                raise _Refuse(f"{request.subverb} {target}: the {held} is {state} its seat")
+            return rule.name
+        for rule in rules:
+            if holds(rule):
+                return rule.name
+        raise _Refuse(f"manipulate {target} holding {held}: no subverb fits the state")
+
+    def _held_path(self, scene, start, held, poses, label, smooth=True, ignore=(),
+                   min_distance_m=CONTACT_CLEARANCE_M):
+        qs = self._ik_chain(scene, self._pose_goals(label, held, poses, min_distance_m, ignore),
+                            start.q)
+        return self._trajectory(scene, start, qs, smooth=smooth, ignore=ignore, label=label)
+
+    def _hold_stage(self, label, state: JointState, seconds: float):
+        return self._motion(label, JointTrajectory(
+            [_rest_segment(state.q, seconds)]), monitored=True)
+
+    def _bowl_in(self, X_WS):
+        return (X_WS @ geo.frame_in_object("spoon", "bowl"))[:3, 3]
+
+    def _manipulate_stir(self, scene, snapshot, start, held, target):
+        X_WS = scene.X_WO(held, snapshot.q)
+        r, _ = geo.mouth(target)
+        radius = min(STIR_RADIUS_M, r - object_spec("spoon").dims_m["bowl_half_width"] - 0.008)
+        if radius <= 0.002:
+            raise _Refuse(f"stir {target}: the mouth is too narrow for the spoon")
+        angles = np.linspace(0.0, 2 * np.pi, STIR_POINTS_PER_CIRCLE + 1)[1:]
+        centre_offset = np.array([-radius, 0.0, 0.0])
+        circle = [geo.translated(X_WS, centre_offset + radius * np.array([np.cos(a), np.sin(a),
+                                                                           0.0]))
+                  for a in angles]
+        ignore = ((held, target),)
+        qs = self._ik_chain(scene, self._pose_goals("stir", held, circle, 0.0, ignore), start.q)
+        qs = qs * STIR_CIRCLES
+        trajectory, clearance = self._trajectory(scene, start, qs, smooth=True, ignore=ignore,
+                                                 label="stir")
+        post = PostCondition("spoon_inside", held, target, {"circles": STIR_CIRCLES,
+                                                             "radius_m": radius})
+        return [self._motion("stir", trajectory, monitored=True)], post, clearance
+
+    def _manipulate_scoop(self, scene, snapshot, start, held, target):
+        """Dip the bowl, drag it toward the container's axis, lift it back tilted up; the
+        deepest dip whose path keeps the gripper clear of the rim."""
+        X_WS = scene.X_WO(held, snapshot.q)
+        axis_W = snapshot.object_poses_W[target][:3, 3]
+        toward = axis_W[:2] - self._bowl_in(X_WS)[:2]
+        drag_W = np.append(0.01 * toward / max(np.linalg.norm(toward), 1e-9), 0.0)
+        tilt_axis = np.cross((0, 0, 1), X_WS[:3, 0])
+        if np.linalg.norm(tilt_axis) < 1e-6:
+            tilt_axis = np.array([0.0, 1.0, 0.0])
+        ignore = ((held, target),)
+        reasons = []
+        for depth in SCOOP_DEPTHS_M:
+            down = geo.translated(X_WS, (0, 0, -depth))
+            drag = geo.translated(down, drag_W)
+            up = geo.rotate_about(geo.translated(drag, (0, 0, depth)), self._bowl_in(drag),
+                                  tilt_axis, np.deg2rad(-15.0))
+            poses = [*geo.interpolate_poses(X_WS, down, 0.01), drag,
+                     *geo.interpolate_poses(drag, up, 0.01)]
+            try:
+                trajectory, clearance = self._held_path(scene, start, held, poses, "scoop",
+                                                        ignore=ignore, min_distance_m=0.0)
+            except _Refuse as e:
+                reasons.append(f"{depth * 1e3:.0f} mm dip: {e}")
+                continue
+            post = PostCondition("spoon_inside", held, target, {"depth_m": depth})
+            return [self._motion("scoop", trajectory, monitored=True)], post, clearance
+        raise _Refuse("scoop: " + "; ".join(reasons))
+
+    def _manipulate_drop(self, scene, snapshot, start, held, target):
+        """Roll the spoon about its long axis (either way round, whichever the arm can) and
+        back, the bowl staying where it is."""
+        X_WS = scene.X_WO(held, snapshot.q)
+        bowl = self._bowl_in(X_WS)
+        axis = X_WS[:3, 0]
+        ignore = ((held, target),)
+        reasons = []
+        for sign in (1.0, -1.0):
+            rolls = sign * DROP_ROLL_DEG * np.deg2rad([1 / 3, 2 / 3, 1, 2 / 3, 1 / 3, 0])
+            poses = [geo.rotate_about(X_WS, bowl, axis, a) for a in rolls]
+            try:
+                trajectory, clearance = self._held_path(scene, start, held, poses, "drop",
+                                                        ignore=ignore, min_distance_m=0.0)
+            except _Refuse as e:
+                reasons.append(str(e))
+                continue
+            post = PostCondition("spoon_inside", held, target,
+                                 {"roll_rad": np.deg2rad(DROP_ROLL_DEG)})
+            return [self._motion("drop", trajectory, monitored=True)], post, clearance
+        raise _Refuse("drop: " + "; ".join(reasons))
+
+    def _manipulate_pour(self, scene, snapshot, start, held, target):
+        X_WH = scene.X_WO(held, snapshot.q)
+        point, d_O = POUR_POINT[held]
+        p_P = (X_WH @ geo.frame_in_object(held, point))[:3, 3]
+        d_W = X_WH[:3, :3] @ np.asarray(d_O, dtype=float)
+        d_W[2] = 0.0
+        d_W /= np.linalg.norm(d_W)
+        axis = np.cross((0, 0, 1), d_W)
+        tilt = POUR_TILT_RAD[held]
+        steps = np.linspace(0, tilt, int(np.ceil(tilt / np.deg2rad(10))) + 1)[1:]
+        out = [geo.rotate_about(X_WH, p_P, axis, a) for a in steps]
+        back = [geo.rotate_about(X_WH, p_P, axis, a) for a in steps[::-1][1:]] + [X_WH]
+        trajectory_out, c1 = self._held_path(scene, start, held, out, "pour tilt")
+        hold = self._hold_stage("pour hold", trajectory_out.final, POUR_HOLD_S)
+        trajectory_back, c2 = self._held_path(scene, trajectory_out.final, held, back,
+                                              "pour return")
+        post = PostCondition("poured", held, target, {"tilt_rad": tilt, "point": point})
+        return ([self._motion("tilt", trajectory_out, monitored=True), hold,
+                 self._motion("return", trajectory_back)], post, min(c1, c2))
+
+    def _manipulate_spray(self, scene, snapshot, start, held, target):
+        X_WB = scene.X_WO(held, snapshot.q)
+        nozzle = self._nozzle_in_held(snapshot, held)
+        if nozzle is None:
+            raise _Refuse(f"spray {target}: the bottle has no sprayer on it")
+        p_N_B, d_N_B = nozzle
+        p_T = snapshot.object_poses_W[target][:3, 3] + (0, 0, 0.01)
+        d_W = X_WB[:3, :3] @ d_N_B
+        d_W[2] = 0
+        d_W /= np.linalg.norm(d_W)
+        axis = np.cross((0, 0, 1), d_W)
+        pivot = X_WB[:3, 3] + (0, 0, 0.1)
+
+        def aim_error(angle):
+            X = geo.rotate_about(X_WB, pivot, axis, angle)
+            p, d = (X @ np.append(p_N_B, 1))[:3], X[:3, :3] @ d_N_B
+            w = p_T - p
+            return np.linalg.norm(w - (w @ d) * d) if w @ d > 0 else np.inf
+
+        angles = np.deg2rad(np.arange(0, 61, 2.0))
+        tilt = float(angles[np.argmin([aim_error(a) for a in angles])])
+        steps = np.linspace(0, tilt, max(2, int(np.ceil(tilt / np.deg2rad(10))) + 1))[1:]
+        out = [geo.rotate_about(X_WB, pivot, axis, a) for a in steps]
+        back = [geo.rotate_about(X_WB, pivot, axis, a) for a in steps[::-1][1:]] + [X_WB]
+        trajectory_out, c1 = self._held_path(scene, start, held, out, "spray tilt")
+        hold = self._hold_stage("spray", trajectory_out.final, SPRAY_HOLD_S)
+        trajectory_back, c2 = self._held_path(scene, trajectory_out.final, held, back,
+                                              "spray return")
+        post = PostCondition("sprayed", held, target, {"nozzle_B": p_N_B, "dir_B": d_N_B,
+                                                       "target_W": p_T})
+        return ([self._motion("aim", trajectory_out), hold,
+                 self._motion("return", trajectory_back)], post, min(c1, c2))
+
+    def _twist_poses(self, X_WL, angle):
+        n = max(1, int(np.ceil(abs(angle) / TWIST_STEP_RAD)))
+        return [geo.rotate_about(X_WL, X_WL[:3, 3], (0, 0, 1), angle * k / n)
+                for k in range(1, n + 1)]
+
+    def _seat_pose(self, snapshot, lid, container, X_WL):
+        X_seat = snapshot.object_poses_W[container] @ geo.frame_in_object(container, "lid_seat")
+        X_goal = X_seat.copy()
+        X_goal[:3, :3] = geo.Rz(geo.yaw_rad(X_WL))
+        return X_goal
+
+    def _manipulate_open(self, scene, snapshot, start, held, target, twist=TWIST_RAD,
+                         lift=True, label="open"):
+        X_WL = scene.X_WO(held, snapshot.q)
+        ignore = ((held, target),)
+        poses = self._twist_poses(X_WL, twist) if twist else []
+        X_last = poses[-1] if poses else X_WL
+        if lift:
+            poses += geo.interpolate_poses(X_last, geo.translated(X_last, (0, 0, LIFT_OFF_M)),
+                                           0.01)
+        trajectory, clearance = self._held_path(scene, start, held, poses, label, ignore=ignore,
+                                                min_distance_m=0.0)
+        if lift:
+            post = PostCondition("lifted_off", held, target, {"lift_m": LIFT_OFF_M * 0.8})
+        else:
+            post = PostCondition("twisted", held, target,
+                                 {"yaw_rad": twist, "start_yaw_rad": self._relative_yaw(
+                                     snapshot, held, target)})
+        return [self._motion(label, trajectory)], post, clearance
+
+    def _relative_yaw(self, snapshot, lid, container):
+        X = np.linalg.inv(snapshot.object_poses_W[container]) @ snapshot.object_poses_W[lid]
+        return float(np.arctan2(X[1, 0], X[0, 0]))
+
+    def _manipulate_unscrew(self, scene, snapshot, start, held, target):
+        return self._manipulate_open(scene, snapshot, start, held, target, twist=UNSCREW_RAD,
+                                     lift=False, label="unscrew")
+
+    def _manipulate_lift(self, scene, snapshot, start, held, target):
+        return self._manipulate_open(scene, snapshot, start, held, target, twist=0.0,
+                                     lift=True, label="lift")
+
+    def _manipulate_close(self, scene, snapshot, start, held, target, twist=TWIST_RAD,
+                          release=True, lower=True, label="close"):
+        X_WL = scene.X_WO(held, snapshot.q)
+        X_seat = self._seat_pose(snapshot, held, target, X_WL)
+        ignore = ((held, target),)
+        poses = geo.interpolate_poses(X_WL, X_seat, 0.005) if lower else []
+        if twist:
+            poses += self._twist_poses(poses[-1] if poses else X_WL, twist)
+        trajectory, clearance = self._held_path(scene, start, held, poses, label, ignore=ignore,
+                                                min_distance_m=0.0)
+        stages = [self._motion(label, trajectory)]
+        if release:
+            stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
+                                timeout_s=RELEASE_TIMEOUT_S))
+            stages.append(Stage("retreat", "motion",
+                                self._retreat(scene, trajectory.final, snapshot),
+                                GRIPPER_STROKE_M))
+        post = PostCondition("seated", held, target, {"released": release})
+        return stages, post, clearance
+
+    def _manipulate_insert(self, scene, snapshot, start, held, target):
+        return self._manipulate_close(scene, snapshot, start, held, target, twist=0.0,
+                                      release=False, label="insert")
+
+    def _manipulate_screw(self, scene, snapshot, start, held, target):
+        return self._manipulate_close(scene, snapshot, start, held, target, twist=-UNSCREW_RAD,
+                                      release=True, lower=False, label="screw")
+
+
+def _rest_segment(q, seconds):
+    """A ruckig segment that holds ``q`` for ``seconds`` (minimum-duration, no motion)."""
+    from ruckig import InputParameter, Ruckig, Trajectory
+
+    otg, inp, out = Ruckig(7), InputParameter(7), Trajectory(7)
+    inp.current_position = list(q)
+    inp.target_position = list(q)
+    inp.current_velocity = inp.current_acceleration = [0.0] * 7
+    inp.target_velocity = inp.target_acceleration = [0.0] * 7
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [1.0] * 7, [1.0] * 7, [1.0] * 7
+    inp.minimum_duration = seconds
+    otg.calculate(inp, out)
+    return out
+
+
+def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -> WorldSnapshot:
+    """The world as the plan leaves it, kinematically: the arm at the end of each motion, the
+    held object riding along, a grasp taking the target where it stands, a release leaving
+    the object where the plan puts it (on the table, on its seat). For planning a script
+    ahead without simulating it (dry runs, the benchmark)."""
+    scene = world.scene("")
+    q, held, X_GO = snapshot.q, snapshot.held, snapshot.X_GO
+    poses = dict(snapshot.object_poses_W)
+    width = snapshot.gripper_width_m
+    for stage in plan.stages:
+        if stage.trajectory is not None:
+            q = stage.trajectory.final.q
+            if held:
+                poses[held] = scene.X_WG(q) @ X_GO
+        elif stage.kind == "close":
+            held = stage.grasp_target
+            X_GO = np.linalg.inv(scene.X_WG(q)) @ poses[held]
+            width = 0.0
+        elif stage.kind == "release":
+            if plan.post.kind == "placed":
+                poses[held][2, 3] = plan.post.params["table_z"]
+            elif plan.post.kind == "seated":
+                X_C = poses[plan.post.target]
+                poses[held] = X_C @ geo.frame_in_object(plan.post.target, "lid_seat") @ geo.X(
+                    geo.Rz(geo.yaw_rad(np.linalg.inv(X_C) @ poses[held])))
+            held, X_GO, width = "", None, GRIPPER_STROKE_M
+    return WorldSnapshot(q=np.asarray(q), object_poses_W=poses, held=held, X_GO=X_GO,
+                         gripper_width_m=width)

@@ -1,0 +1,223 @@
+"""Jerk-limited joint trajectories: ruckig state-to-state segments, chained, and re-timed.
+
+Only ruckig's Community features are used: one segment goes from a full state (position,
+velocity, acceleration) to a target state; a multi-point motion is a chain of such segments
+whose via states carry non-zero velocities. Ruckig's intermediate-waypoint feature (which
+calls a cloud service) is never used.
+
+A ``JointTrajectory`` is a list of ruckig trajectories laid end to end; ``value(t)`` gives
+(q, v, a) at any time, holding the final state after the end. ``plan_joint_path`` makes one
+through given joint waypoints within ``JointLimits``, and ``retime_for_tool_speed`` scales
+those limits until a sampled tool speed stays within its bound.
+"""
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+
+from gaze_autonomy.errors import GazeAutonomyError
+from gaze_autonomy.scene import arm as arm_models
+
+DOFS = 7
+
+
+class PlanningError(GazeAutonomyError):
+    """A motion could not be planned (IK found no goal, ruckig refused a segment...)."""
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Per-joint velocity (rad/s), acceleration (rad/s²) and jerk (rad/s³) bounds, and the
+    joint position range (rad)."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    position_lower: np.ndarray = field(default_factory=lambda: -arm_models.GEN3_POSITION_LIMITS_RAD)
+    position_upper: np.ndarray = field(default_factory=lambda: arm_models.GEN3_POSITION_LIMITS_RAD)
+
+    def scaled(self, factor: float) -> "JointLimits":
+        """The limits of the same motion slowed in time by 1/factor (v·f, a·f², j·f³)."""
+        return replace(
+            self,
+            velocity=self.velocity * factor,
+            acceleration=self.acceleration * factor**2,
+            jerk=self.jerk * factor**3,
+        )
+
+
+def gen3_planning_limits() -> JointLimits:
+    """Kinova's conservative planning set (ros_kortex joint_limits.yaml) and the chosen jerk."""
+    return JointLimits(
+        velocity=arm_models.GEN3_PLANNING_VELOCITY_LIMITS_RAD_S.copy(),
+        acceleration=arm_models.GEN3_PLANNING_ACCELERATION_LIMITS_RAD_S2.copy(),
+        jerk=arm_models.GEN3_PLANNING_JERK_LIMITS_RAD_S3.copy(),
+    )
+
+
+@dataclass(frozen=True)
+class JointState:
+    """A joint-space state: positions, velocities, accelerations (7 each)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+
+    @staticmethod
+    def at_rest(q) -> "JointState":
+        q = np.asarray(q, dtype=float)
+        return JointState(q, np.zeros_like(q), np.zeros_like(q))
+
+
+class JointTrajectory:
+    """Ruckig segments end to end, starting at ``start_s``; holds its last state afterwards."""
+
+    def __init__(self, segments: list, start_s: float = 0.0):
+        if not segments:
+            raise PlanningError("a joint trajectory needs at least one segment")
+        self.segments = list(segments)
+        self.start_s = float(start_s)
+        self._ends = np.cumsum([s.duration for s in self.segments])
+
+    @property
+    def duration(self) -> float:
+        return float(self._ends[-1])
+
+    @property
+    def end_s(self) -> float:
+        return self.start_s + self.duration
+
+    def shifted(self, start_s: float) -> "JointTrajectory":
+        return JointTrajectory(self.segments, start_s)
+
+    def value(self, t_s: float) -> JointState:
+        """(q, v, a) at absolute time ``t_s`` (clamped to the trajectory's span)."""
+        tau = min(max(float(t_s) - self.start_s, 0.0), self.duration)
+        k = int(np.searchsorted(self._ends, tau, side="left"))
+        k = min(k, len(self.segments) - 1)
+        local = tau - (self._ends[k - 1] if k > 0 else 0.0)
+        q, v, a = self.segments[k].at_time(min(local, self.segments[k].duration))
+        return JointState(np.array(q), np.array(v), np.array(a))
+
+    def sample(self, dt_s: float = 0.01):
+        """Times (N,) from the start and positions, velocities, accelerations (N, 7)."""
+        n = max(2, int(np.ceil(self.duration / dt_s)) + 1)
+        t = np.linspace(0.0, self.duration, n)
+        states = [self.value(self.start_s + ti) for ti in t]
+        return (
+            t,
+            np.array([s.q for s in states]),
+            np.array([s.v for s in states]),
+            np.array([s.a for s in states]),
+        )
+
+    @property
+    def final(self) -> JointState:
+        return self.value(self.end_s)
+
+
+def _segment(start: JointState, target: JointState, limits: JointLimits, interface=None):
+    otg = Ruckig(DOFS)
+    inp = InputParameter(DOFS)
+    inp.current_position = list(start.q)
+    inp.current_velocity = list(start.v)
+    inp.current_acceleration = list(start.a)
+    inp.target_position = list(target.q)
+    inp.target_velocity = list(target.v)
+    inp.target_acceleration = list(target.a)
+    inp.max_velocity = list(limits.velocity)
+    inp.max_acceleration = list(limits.acceleration)
+    inp.max_jerk = list(limits.jerk)
+    if interface is not None:
+        inp.control_interface = interface
+    else:
+        inp.max_position = list(limits.position_upper)
+        inp.min_position = list(limits.position_lower)
+    trajectory = Trajectory(DOFS)
+    try:
+        result = otg.calculate(inp, trajectory)
+    except RuntimeError as e:  # ruckig raises on invalid input (e.g. a state beyond a limit)
+        raise PlanningError(f"ruckig refused the segment {np.round(start.q, 3).tolist()} -> "
+                            f"{np.round(target.q, 3).tolist()}: {e}") from None
+    if result not in (Result.Working, Result.Finished):
+        raise PlanningError(
+            f"ruckig could not plan the segment {np.round(start.q, 3).tolist()} -> "
+            f"{np.round(target.q, 3).tolist()}: {result}"
+        )
+    return trajectory
+
+
+def plan_joint_path(
+    start: JointState, waypoints_q, limits: JointLimits, via_velocities=None
+) -> JointTrajectory:
+    """A chain of ruckig segments from ``start`` through ``waypoints_q`` (M, 7), at rest at the
+    last. ``via_velocities`` (M-1, 7), optional: the velocity at each intermediate waypoint
+    (zero by default: the arm stops there); accelerations at the vias are zero."""
+    waypoints_q = np.atleast_2d(np.asarray(waypoints_q, dtype=float))
+    m = len(waypoints_q)
+    vias = np.zeros((max(m - 1, 0), DOFS)) if via_velocities is None else np.asarray(
+        via_velocities, dtype=float
+    )
+    if vias.shape != (max(m - 1, 0), DOFS):
+        raise PlanningError(f"via_velocities has shape {vias.shape}; expected {(m - 1, DOFS)}")
+    if not np.all(np.isfinite(waypoints_q)):
+        raise PlanningError("a joint waypoint is not finite")
+    segments, current = [], start
+    for k, q in enumerate(waypoints_q):
+        v = vias[k] if k < m - 1 else np.zeros(DOFS)
+        target = JointState(q, v, np.zeros(DOFS))
+        segments.append(_segment(current, target, limits))
+        current = target
+    return JointTrajectory(segments)
+
+
+def plan_stop(start: JointState, limits: JointLimits) -> JointTrajectory:
+    """The jerk-limited stop from ``start``: velocity and acceleration brought to zero."""
+    target = JointState(start.q, np.zeros(DOFS), np.zeros(DOFS))
+    return JointTrajectory([_segment(start, target, limits, ControlInterface.Velocity)])
+
+
+def check_limits(trajectory: JointTrajectory, limits: JointLimits, dt_s: float = 0.005,
+                 rtol: float = 1e-3) -> list[str]:
+    """Names of the limits the sampled trajectory exceeds (empty: within all of them).
+
+    Jerk is estimated by finite differences of the sampled acceleration, so it is checked
+    with a sampling allowance.
+    """
+    t, q, v, a = trajectory.sample(dt_s)
+    problems = []
+    if np.any(q < limits.position_lower - 1e-6) or np.any(q > limits.position_upper + 1e-6):
+        problems.append("position")
+    if np.any(np.abs(v) > limits.velocity * (1 + rtol) + 1e-9):
+        problems.append("velocity")
+    if np.any(np.abs(a) > limits.acceleration * (1 + rtol) + 1e-9):
+        problems.append("acceleration")
+    if len(t) > 2:
+        jerk = np.diff(a, axis=0) / np.diff(t)[:, None]
+        if np.any(np.abs(jerk) > limits.jerk * 1.05 + 1e-6):
+            problems.append("jerk")
+    return problems
+
+
+def retime_for_tool_speed(
+    plan, tool_speed_m_s, limits: JointLimits, max_speed_m_s: float, attempts: int = 6,
+    dt_s: float = 0.01,
+):
+    """Replans with scaled limits until the sampled tool speed is within ``max_speed_m_s``.
+
+    ``plan(limits) -> JointTrajectory`` builds the trajectory; ``tool_speed_m_s(q, v)`` gives
+    the tool speed (N,) for sampled states. Returns ``(trajectory, peak_speed_m_s, limits)``.
+    Each attempt scales the limits by 0.95 × bound / peak (at least 10 % slower).
+    """
+    current = limits
+    for _ in range(attempts):
+        trajectory = plan(current)
+        _, q, v, _ = trajectory.sample(dt_s)
+        peak = float(np.max(tool_speed_m_s(q, v)))
+        if peak <= max_speed_m_s:
+            return trajectory, peak, current
+        current = current.scaled(min(0.9, 0.95 * max_speed_m_s / peak))
+    raise PlanningError(
+        f"the tool speed stayed {peak:.3f} m/s > {max_speed_m_s} m/s after {attempts} re-timings"
+    )

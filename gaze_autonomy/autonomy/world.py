@@ -1,0 +1,223 @@
+"""The planner's kinematic copies of a station: one per held object, posed from a snapshot.
+
+``PlanningWorld(scenario)`` builds, once, a kinematic plant for each case the executor meets:
+nothing held, or one of the scenario's objects held. Every object not held stands on its own
+free joint (its pose is set from the snapshot); a held object hangs from the gripper's grasp
+frame on a free joint whose pose is the measured grasp offset X_GO, so the planner moves it
+exactly as the simulated grasp will. Scene-graph contexts keep only pairs that involve the
+robot (arm, gripper, held object), minus the held object against the gripper it is held by.
+
+``WorldSnapshot`` is what the executor knows when it plans: arm state, object poses, which
+object is held and how, the finger opening.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import JacobianWrtVariable, QuaternionFloatingJoint
+from pydrake.systems.framework import DiagramBuilder
+
+from gaze_autonomy.errors import SceneError, allowed
+from gaze_autonomy.scene import arm as arm_models
+from gaze_autonomy.scene import controllers, grasping
+from gaze_autonomy.scene.catalogue import SUPPORT_SURFACE_NAME, object_sdf_uri
+from gaze_autonomy.scene.packages import add_to_package_map
+from gaze_autonomy.scene.scenario import Scenario, object_poses, pose_matrix
+
+# Pairs farther apart than this are not reported by clearance queries (a clearance reported
+# as this bound means "at least this").
+CLEARANCE_QUERY_M = 0.03
+
+
+@dataclass
+class WorldSnapshot:
+    """What the planner knows: arm state, object poses X_WO (4×4), what is held and how."""
+
+    q: np.ndarray
+    object_poses_W: dict
+    held: str = ""
+    # Pose of the held object in the gripper's grasp frame (4×4), when something is held.
+    X_GO: np.ndarray | None = None
+    gripper_width_m: float = arm_models.GRIPPER_STROKE_M
+    v: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    a: np.ndarray = field(default_factory=lambda: np.zeros(7))
+
+
+class PlanningScene:
+    """One kinematic copy: table welded, objects on free joints, ``held`` hanging from G."""
+
+    def __init__(self, scenario: Scenario, held: str):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlant(MultibodyPlantConfig(time_step=0.0), builder)
+        parser = Parser(plant)
+        add_to_package_map(parser.package_map())
+        (table,) = parser.AddModels(url=object_sdf_uri(SUPPORT_SURFACE_NAME))
+        self.table_body = plant.GetBodyByName(SUPPORT_SURFACE_NAME, table)
+        plant.WeldFrames(
+            plant.world_frame(), self.table_body.body_frame(),
+            RigidTransform(pose_matrix(scenario.table)),
+        )
+        self.object_names = tuple(p.name for p in scenario.objects)
+        self.bodies = {}
+        for name in self.object_names:
+            (instance,) = parser.AddModels(url=object_sdf_uri(name))
+            self.bodies[name] = plant.GetBodyByName(name, instance)
+        X_WBase = RigidTransform(pose_matrix(scenario.arm_base))
+        self.arm_instance, self.gripper_instance = arm_models.add_arm_and_gripper(
+            plant, parser, X_WBase
+        )
+        self.gripper_frame = plant.GetFrameByName(
+            arm_models.GRIPPER_GRASP_FRAME, self.gripper_instance
+        )
+        self.held = held
+        self.held_joint = None
+        if held:
+            self.held_joint = plant.AddJoint(QuaternionFloatingJoint(
+                "held_offset", self.gripper_frame, self.bodies[held].body_frame()
+            ))
+        plant.Finalize()
+        self.diagram = builder.Build()
+        self.plant, self.scene_graph = plant, scene_graph
+        self.context = self.diagram.CreateDefaultContext()
+        self.plant_context = plant.GetMyMutableContextFromRoot(self.context)
+        self.arm_indices = grasping.arm_position_indices(plant, self.arm_instance)
+        robot = [plant.get_body(i) for inst in (self.arm_instance, self.gripper_instance)
+                 for i in plant.GetBodyIndices(inst)]
+        self.robot_bodies = robot + ([self.bodies[held]] if held else [])
+        grasping.exclude_environment_collisions(
+            plant, scene_graph, scene_graph.GetMyMutableContextFromRoot(self.context),
+            self.robot_bodies,
+        )
+        self._filters = scene_graph.collision_filter_manager(
+            scene_graph.GetMyMutableContextFromRoot(self.context)
+        )
+        if held:
+            gripper = GeometrySet(
+                [g for i in plant.GetBodyIndices(self.gripper_instance)
+                 for g in plant.GetCollisionGeometriesForBody(plant.get_body(i))]
+            )
+            self._filters.Apply(
+                CollisionFilterDeclaration().ExcludeBetween(gripper, self.geometries(held))
+            )
+
+    def geometries(self, name: str) -> GeometrySet:
+        """The collision geometries of an object (or 'table')."""
+        body = self.table_body if name == SUPPORT_SURFACE_NAME else self.bodies[name]
+        return GeometrySet(self.plant.GetCollisionGeometriesForBody(body))
+
+    def set_snapshot(self, snapshot: WorldSnapshot) -> None:
+        """Poses the objects, the held object's offset, the fingers and the arm."""
+        plant, ctx = self.plant, self.plant_context
+        for name in self.object_names:
+            if name == self.held:
+                continue
+            if name not in snapshot.object_poses_W:
+                raise SceneError(f"snapshot has no pose for '{name}'; it has "
+                                 f"{allowed(snapshot.object_poses_W)}")
+            plant.SetFreeBodyPose(ctx, self.bodies[name], RigidTransform(
+                snapshot.object_poses_W[name]))
+        if self.held:
+            if snapshot.X_GO is None:
+                raise SceneError(f"snapshot holds '{self.held}' but gives no grasp offset X_GO")
+            self.held_joint.SetPose(ctx, RigidTransform(snapshot.X_GO))
+        fingers = controllers.width_to_finger_positions_matrix()[:2, 0] * snapshot.gripper_width_m
+        plant.SetPositions(ctx, self.gripper_instance, fingers)
+        self.set_arm(snapshot.q)
+
+    def set_arm(self, q) -> None:
+        self.plant.SetPositions(self.plant_context, self.arm_instance, np.asarray(q, dtype=float))
+
+    def X_WG(self, q=None) -> np.ndarray:
+        if q is not None:
+            self.set_arm(q)
+        return self.gripper_frame.CalcPoseInWorld(self.plant_context).GetAsMatrix4()
+
+    def X_WO(self, name: str, q=None) -> np.ndarray:
+        if q is not None:
+            self.set_arm(q)
+        return self.bodies[name].EvalPoseInWorld(self.plant_context).GetAsMatrix4()
+
+    def ignoring(self, pairs):
+        """A context manager that leaves the given (name, name) collision pairs out."""
+        return _TransientFilter(self, pairs)
+
+    def clearance_m(self, q=None) -> float:
+        """The smallest signed distance between the robot (with the held object) and the rest."""
+        if q is not None:
+            self.set_arm(q)
+        return grasping.min_robot_distance_m(self.plant, self.plant_context, CLEARANCE_QUERY_M)
+
+    def penetration_m(self, q=None) -> float:
+        """The deepest penetration (m, >= 0) between the robot (with the held object) and the
+        rest; 0 when nothing touches. Cheaper than a clearance query."""
+        if q is not None:
+            self.set_arm(q)
+        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+        return max([p.depth for p in query.ComputePointPairPenetration()], default=0.0)
+
+    def tool_speed_m_s(self, q, v) -> np.ndarray:
+        """Speed (N,) of the gripper's grasp frame origin for joint states (N, 7)."""
+        plant, ctx = self.plant, self.plant_context
+        speeds = np.empty(len(q))
+        nv = plant.num_velocities()
+        arm_v = np.array([plant.GetJointByName(n, self.arm_instance).velocity_start()
+                          for n in arm_models.GEN3_JOINT_NAMES])
+        for k in range(len(q)):
+            self.set_arm(q[k])
+            J = plant.CalcJacobianTranslationalVelocity(
+                ctx, JacobianWrtVariable.kV, self.gripper_frame, np.zeros(3),
+                plant.world_frame(), plant.world_frame(),
+            )
+            full = np.zeros(nv)
+            full[arm_v] = v[k]
+            speeds[k] = np.linalg.norm(J @ full)
+        return speeds
+
+
+class _TransientFilter:
+    def __init__(self, scene: PlanningScene, pairs):
+        self._scene, self._pairs, self._ids = scene, list(pairs), []
+
+    def __enter__(self):
+        for a, b in self._pairs:
+            declaration = CollisionFilterDeclaration().ExcludeBetween(
+                self._scene.geometries(a), self._scene.geometries(b)
+            )
+            self._ids.append(self._scene._filters.ApplyTransient(declaration))
+        return self._scene
+
+    def __exit__(self, *exc):
+        for i in self._ids:
+            self._scene._filters.RemoveDeclaration(i)
+        return False
+
+
+class PlanningWorld:
+    """The scenario's planning scenes, built on first use and kept (one per held object)."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self.object_names = tuple(p.name for p in scenario.objects)
+        self._scenes: dict = {}
+
+    def scene(self, held: str = "") -> PlanningScene:
+        if held and held not in self.object_names:
+            raise SceneError(f"'{held}' is not an object of scenario '{self.scenario.name}'; "
+                             f"objects: {allowed(self.object_names)}")
+        if held not in self._scenes:
+            self._scenes[held] = PlanningScene(self.scenario, held)
+        return self._scenes[held]
+
+    def posed(self, snapshot: WorldSnapshot) -> PlanningScene:
+        scene = self.scene(snapshot.held)
+        scene.set_snapshot(snapshot)
+        return scene
+
+    def initial_snapshot(self) -> WorldSnapshot:
+        """The scenario at rest: arm at home, gripper open, nothing held."""
+        return WorldSnapshot(q=np.asarray(self.scenario.q_home_rad, dtype=float),
+                             object_poses_W=object_poses(self.scenario))

@@ -1,0 +1,114 @@
+"""The PrimitiveExecutor alone (inputs fixed, its own Simulator): modes, refusals, stop."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+
+from gaze_autonomy.autonomy.config import ExecutorConfig, load_affordances
+from gaze_autonomy.autonomy.executor import TARGET_SLOTS, PrimitiveExecutor
+from gaze_autonomy.autonomy.modes import Mode
+from gaze_autonomy.autonomy.primitives import PrimitivePlanner
+from gaze_autonomy.autonomy.world import PlanningWorld
+from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.scene.scenario import load_scenario
+from gaze_autonomy.scene.station import GRIPPER_OPEN_WIDTH_M, build_station
+
+CONFIG = ExecutorConfig(threshold=0.6, dwell_s=0.05, hysteresis=0.15, period_s=0.01)
+
+
+@pytest.fixture(scope="module")
+def parts():
+    scenario = load_scenario("powdered_drink")
+    station, handles = build_station(scenario)
+    poses = station.GetOutputPort("body_poses").Eval(station.CreateDefaultContext())
+    planner = PrimitivePlanner(PlanningWorld(scenario), load_affordances(), CONFIG)
+    return handles, poses, planner
+
+
+def make(parts, verb=None, target="", p=1.0, buttons=(0, 0, 0)):
+    handles, poses, planner = parts
+    executor = PrimitiveExecutor(planner, handles, CONFIG)
+    context = executor.CreateDefaultContext()
+    set_intent(executor, context, verb, target, p)
+    executor.GetInputPort("gaze_point").FixValue(context, np.full(3, np.nan))
+    executor.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+    executor.GetInputPort("arm_state").FixValue(
+        context, np.concatenate([handles.q_home_rad, np.zeros(7)]))
+    executor.GetInputPort("gripper_state").FixValue(context, [GRIPPER_OPEN_WIDTH_M, 0.0])
+    executor.GetInputPort("grasp_state").FixValue(context, [-1.0])
+    executor.GetInputPort("buttons").FixValue(context, np.asarray(buttons, dtype=float))
+    return executor, context
+
+
+def set_intent(executor, context, verb, target, p):
+    probabilities = np.zeros((len(VERBS), TARGET_SLOTS))
+    if verb is not None:
+        probabilities[VERBS.index(verb), 0] = p
+    executor.GetInputPort("pair_probabilities").FixValue(context, probabilities.ravel())
+    executor.GetInputPort("target_names").FixValue(
+        context, AbstractValue.Make((target, "", "", "table")))
+    executor.GetInputPort("subverb").FixValue(context, AbstractValue.Make(""))
+
+
+def mode(executor, context):
+    return Mode(int(executor.GetOutputPort("mode").Eval(context)[0]))
+
+
+def arm(executor, context):
+    return executor.GetOutputPort("arm_desired_state").Eval(context)
+
+
+def test_at_rest_it_holds_home_with_the_gripper_open(parts):
+    executor, context = make(parts)
+    Simulator(executor, context).AdvanceTo(0.3)
+    np.testing.assert_allclose(arm(executor, context), np.concatenate(
+        [parts[0].q_home_rad, np.zeros(7)]))
+    assert executor.GetOutputPort("gripper_command").Eval(context)[0] == GRIPPER_OPEN_WIDTH_M
+    assert executor.GetOutputPort("grasp_command").Eval(context)[0] == -1
+    assert mode(executor, context) == Mode.IDLE
+
+
+def test_nan_probabilities_give_no_motion(parts):
+    executor, context = make(parts, "reach", "spoon", p=np.nan)
+    Simulator(executor, context).AdvanceTo(0.3)
+    assert mode(executor, context) == Mode.IDLE
+    np.testing.assert_allclose(arm(executor, context)[:7], parts[0].q_home_rad)
+
+
+@pytest.mark.parametrize(("verb", "target", "match"), [
+    ("reach", "cup", "target 'cup' is not in the scene"),
+    ("move", "mug", "nothing is held"),
+    ("set_down", "table", "nothing is held"),
+])
+def test_a_refused_pair_is_logged_with_its_reason_and_nothing_moves(parts, verb, target, match):
+    executor, context = make(parts, verb, target)
+    Simulator(executor, context).AdvanceTo(0.3)
+    assert match in executor.GetOutputPort("last_refusal").Eval(context)
+    (record,) = executor.GetOutputPort("records").Eval(context)
+    assert record.outcome == "refused" and not record.post_condition_met
+    np.testing.assert_allclose(arm(executor, context), np.concatenate(
+        [parts[0].q_home_rad, np.zeros(7)]))
+
+
+def test_a_pair_above_threshold_plans_and_moves_then_stop_brings_it_to_rest(parts):
+    executor, context = make(parts, "reach", "spoon")
+    simulator = Simulator(executor, context)
+    simulator.AdvanceTo(0.1)
+    assert mode(executor, context) == Mode.EXECUTING
+    assert executor.GetOutputPort("current_primitive").Eval(context) == "reach spoon"
+    simulator.AdvanceTo(0.8)
+    moving = arm(executor, context)
+    assert np.linalg.norm(moving[7:]) > 0.01  # the arm is commanded to move
+    executor.GetInputPort("buttons").FixValue(context, [0.0, 0.0, 1.0])
+    simulator.AdvanceTo(0.81)
+    assert mode(executor, context) == Mode.ABORTED
+    simulator.AdvanceTo(3.0)
+    stopped = arm(executor, context)
+    np.testing.assert_allclose(stopped[7:], 0.0, atol=1e-9)
+    # The stop is jerk-limited from where the command was: no jump in position.
+    assert np.max(np.abs(stopped[:7] - moving[:7])) < 0.5
+    (record,) = executor.GetOutputPort("records").Eval(context)
+    assert record.outcome == "aborted" and "stop" in record.detail
+    # The gripper was never told to open or to let go.
+    assert executor.GetOutputPort("gripper_command").Eval(context)[0] == GRIPPER_OPEN_WIDTH_M

@@ -1,0 +1,142 @@
+"""The executor's mode machine on scripted probability streams (a pure function, no Drake)."""
+
+import math
+
+from gaze_autonomy.autonomy.config import ExecutorConfig
+from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
+
+CONFIG = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, period_s=0.01)
+DT = 0.01
+REACH_SPOON = ("reach", "spoon")
+REACH_MUG = ("reach", "mug")
+
+
+def run(stream, config=CONFIG, state=None, **fixed):
+    """Feeds ``stream`` (a list of (t, probabilities, extra-input dict)) through the machine;
+    returns the list of states after each step."""
+    state = state or ModeState()
+    states = []
+    for t, probabilities, extra in stream:
+        inputs = {**fixed, **extra}
+        state = advance(state, ModeInputs(t_s=t, probabilities=probabilities, **inputs), config)
+        states.append(state)
+    return states
+
+
+def steady(pair, p, t0, t1, **extra):
+    n = int(round((t1 - t0) / DT))
+    return [(t0 + k * DT, {pair: p}, extra) for k in range(n)]
+
+
+def modes(states):
+    return [s.mode for s in states]
+
+
+def test_a_pair_above_threshold_arms_only_after_the_dwell():
+    states = run(steady(REACH_SPOON, 0.9, 0.0, 0.3))
+    first_armed = modes(states).index(Mode.ARMED)
+    assert math.isclose(first_armed * DT, CONFIG.dwell_s, abs_tol=DT / 2)
+    assert states[first_armed + 1].mode == Mode.PLANNING
+    assert states[first_armed + 1].active == REACH_SPOON
+
+
+def test_below_threshold_never_arms():
+    assert Mode.ARMED not in modes(run(steady(REACH_SPOON, 0.59, 0.0, 1.0)))
+
+
+def test_nan_probabilities_count_as_zero():
+    stream = [(k * DT, {REACH_SPOON: math.nan}, {}) for k in range(100)]
+    assert set(modes(run(stream))) == {Mode.IDLE}
+
+
+def test_hysteresis_a_dip_above_the_lower_band_keeps_the_dwell_going():
+    stream = (steady(REACH_SPOON, 0.9, 0.0, 0.1) + steady(REACH_SPOON, 0.5, 0.1, 0.15)
+              + steady(REACH_SPOON, 0.9, 0.15, 0.3))
+    states = run(stream)
+    assert math.isclose(modes(states).index(Mode.ARMED) * DT, CONFIG.dwell_s, abs_tol=DT / 2)
+
+
+def test_a_drop_below_the_lower_band_restarts_the_dwell():
+    stream = (steady(REACH_SPOON, 0.9, 0.0, 0.1) + steady(REACH_SPOON, 0.4, 0.1, 0.15)
+              + steady(REACH_SPOON, 0.9, 0.15, 0.5))
+    states = run(stream)
+    assert math.isclose(modes(states).index(Mode.ARMED) * DT, 0.15 + CONFIG.dwell_s,
+                        abs_tol=DT / 2)
+
+
+def test_a_steady_pair_fires_once_and_again_only_after_falling_below_the_band():
+    plan_ok = {"plan_ok": True, "execution": "finished"}
+    stream = steady(REACH_SPOON, 0.9, 0.0, 1.0, **plan_ok)
+    fired = [s for s in run(stream) if s.mode == Mode.PLANNING]
+    assert len(fired) == 1
+    stream += steady(REACH_SPOON, 0.3, 1.0, 1.1, **plan_ok) + steady(REACH_SPOON, 0.9, 1.1, 2.0,
+                                                                     **plan_ok)
+    assert len([s for s in run(stream) if s.mode == Mode.PLANNING]) == 2
+
+
+def test_confirm_required_waits_in_armed_until_confirm():
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, confirm_required=True)
+    stream = steady(REACH_SPOON, 0.9, 0.0, 1.0)
+    assert Mode.PLANNING not in modes(run(stream, config))
+    assert modes(run(stream, config))[-1] == Mode.ARMED
+    stream += [(1.0, {REACH_SPOON: 0.9}, {"confirm": True})]
+    assert run(stream, config)[-1].mode == Mode.PLANNING
+
+
+def test_veto_while_armed_drops_the_pair_until_it_falls():
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, confirm_required=True)
+    before = steady(REACH_SPOON, 0.9, 0.0, 0.5)
+    stream = before + [(0.5, {REACH_SPOON: 0.9}, {"veto": True})]
+    stream += steady(REACH_SPOON, 0.9, 0.51, 1.5)
+    states = run(stream, config)
+    assert states[len(before) - 1].mode == Mode.ARMED
+    assert states[len(before)].mode == Mode.IDLE
+    assert set(modes(states[len(before):])) == {Mode.IDLE}
+
+
+def test_veto_or_stop_during_execution_aborts_at_once():
+    for button in ("veto", "stop"):
+        state = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON)
+        (after,) = run([(1.0, {REACH_SPOON: 0.9}, {button: True})], state=state)
+        assert after.mode == Mode.ABORTED
+        assert button in after.reason
+
+
+def test_a_refused_plan_returns_to_idle_with_its_reason():
+    state = ModeState(mode=Mode.PLANNING, active=REACH_SPOON)
+    (after,) = run([(1.0, {REACH_SPOON: 0.9}, {"plan_ok": False, "plan_reason": "no IK"})],
+                   state=state)
+    assert after.mode == Mode.IDLE and after.reason == "no IK"
+
+
+def test_execution_failure_aborts_and_success_is_done():
+    state = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON)
+    (failed,) = run([(1.0, {}, {"execution": "failed", "execution_reason": "slipped"})],
+                    state=state)
+    (finished,) = run([(1.0, {}, {"execution": "finished"})], state=state)
+    assert failed.mode == Mode.ABORTED and failed.reason == "slipped"
+    assert finished.mode == Mode.DONE
+
+
+def test_retarget_a_new_reach_target_replans_only_in_a_retargetable_stage():
+    state = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON, spent=frozenset({REACH_SPOON}))
+    stream = [(1.0 + k * DT, {REACH_SPOON: 0.2, REACH_MUG: 0.9}, {}) for k in range(40)]
+    stuck = run(stream, state=state, retargetable=False)
+    assert set(modes(stuck)) == {Mode.EXECUTING}
+    moved = run(stream, state=state, retargetable=True)
+    k = modes(moved).index(Mode.PLANNING)
+    assert math.isclose(k * DT, CONFIG.dwell_s, abs_tol=DT / 2)
+    assert moved[k].active == REACH_MUG and moved[k].retarget
+
+
+def test_no_retarget_to_a_different_verb():
+    state = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON)
+    stream = [(1.0 + k * DT, {("move", "mug"): 0.9}, {}) for k in range(40)]
+    assert set(modes(run(stream, state=state, retargetable=True))) == {Mode.EXECUTING}
+
+
+def test_the_machine_is_pure():
+    state = ModeState()
+    inputs = ModeInputs(t_s=0.0, probabilities={REACH_SPOON: 0.9})
+    assert advance(state, inputs, CONFIG) == advance(state, inputs, CONFIG)
+    assert state == ModeState()

@@ -1,0 +1,117 @@
+"""The primitive planner: goals by IK, ruckig within limits and the tool-speed bound, and bad
+requests refused with a reason and no motion. Planning only (no simulation)."""
+
+import numpy as np
+import pytest
+
+from gaze_autonomy.autonomy import geometry as geo
+from gaze_autonomy.autonomy.config import load_affordances
+from gaze_autonomy.autonomy.primitives import (
+    Plan,
+    PrimitivePlanner,
+    PrimitiveRequest,
+    Refusal,
+    planned_outcome,
+)
+from gaze_autonomy.autonomy.trajectory import check_limits
+from gaze_autonomy.autonomy.world import PlanningWorld
+from gaze_autonomy.scene.scenario import load_scenario
+
+MAX_TOOL_SPEED_M_S = 0.25
+
+
+@pytest.fixture(scope="module")
+def planner():
+    world = PlanningWorld(load_scenario("powdered_drink"))
+    return PrimitivePlanner(world, load_affordances())
+
+
+def assert_within_limits(planner, snapshot, plan):
+    """Every motion stage within the joint limits and the tool-speed bound (sampled)."""
+    scene = planner.world.scene(plan.held)
+    for stage in plan.stages:
+        if stage.trajectory is None:
+            continue
+        assert check_limits(stage.trajectory, planner.limits) == [], stage.label
+        _, q, v, _ = stage.trajectory.sample(0.01)
+        assert scene.tool_speed_m_s(q, v).max() <= MAX_TOOL_SPEED_M_S + 1e-6, stage.label
+
+
+def test_reach_spoon_then_move_it_into_the_mug_within_limits(planner):
+    snapshot = planner.world.initial_snapshot()
+    reach = planner.plan(snapshot, PrimitiveRequest("reach", "spoon"))
+    assert isinstance(reach, Plan), reach
+    assert [s.label for s in reach.stages] == ["transit", "approach", "close"]
+    assert reach.stages[0].retargetable and not reach.stages[1].retargetable
+    assert_within_limits(planner, snapshot, reach)
+    # The approach ends with the gripper's grasp frame on the spoon's.
+    scene = planner.world.posed(snapshot)
+    X_WG = scene.X_WG(reach.stages[1].trajectory.final.q)
+    X_WF = snapshot.object_poses_W["spoon"] @ geo.frame_in_object("spoon", "grasp")
+    assert np.linalg.norm(X_WG[:3, 3] - X_WF[:3, 3]) <= 0.0015
+    held = planned_outcome(planner.world, snapshot, reach)
+    assert held.held == "spoon"
+    move = planner.plan(held, PrimitiveRequest("move", "mug"))
+    assert isinstance(move, Plan), move
+    assert_within_limits(planner, held, move)
+    # The bowl ends inside the mug, below its rim.
+    after = planned_outcome(planner.world, held, move)
+    bowl = (after.object_poses_W["spoon"] @ geo.frame_in_object("spoon", "bowl"))[:3, 3]
+    X_WM = after.object_poses_W["mug"]
+    p = np.linalg.inv(X_WM) @ np.append(bowl, 1)
+    r, rim = geo.mouth("mug")
+    assert np.hypot(p[0], p[1]) < r and 0 < p[2] < rim
+
+
+@pytest.mark.parametrize(("verb", "target", "held", "match"), [
+    ("reach", "cup", "", "target 'cup' is not in the scene"),
+    ("reach", "table", "", "cannot be grasped"),
+    ("fly", "mug", "", "verb 'fly' is unknown"),
+    ("move", "mug", "", "nothing is held"),
+    ("reach", "mug", "spoon", "already holds 'spoon'"),
+    ("manipulate", "spoon", "pitcher_lid", "not in the affordance table"),
+    ("move", "spoon", "pitcher_lid", "not in the affordance table"),
+])
+def test_disallowed_requests_are_refused_with_a_reason(planner, verb, target, held, match):
+    snapshot = planner.world.initial_snapshot()
+    if held:
+        snapshot.held = held
+        snapshot.X_GO = np.eye(4)
+    result = planner.plan(snapshot, PrimitiveRequest(verb, target))
+    assert isinstance(result, Refusal)
+    assert match in result.reason
+
+
+def test_an_unreachable_goal_is_refused_with_the_ik_reason(planner):
+    snapshot = planner.world.initial_snapshot()
+    far = snapshot.object_poses_W["spoon"].copy()
+    far[:3, 3] = (1.15, 0.38, 0.75)  # the table's far corner, beyond the arm's reach
+    snapshot.object_poses_W = {**snapshot.object_poses_W, "spoon": far}
+    result = planner.plan(snapshot, PrimitiveRequest("reach", "spoon"))
+    assert isinstance(result, Refusal)
+    assert "no IK solution" in result.reason
+    assert result.ik_attempts > 1  # several seeds were tried
+
+
+def test_set_down_needs_a_gaze_point_on_the_table(planner):
+    snapshot = planner.world.initial_snapshot()
+    reach = planner.plan(snapshot, PrimitiveRequest("reach", "spoon"))
+    held = planned_outcome(planner.world, snapshot, reach)
+    for gaze, match in [((2.0, 0.0, 0.75), "off the table top"), (None, "no gaze point"),
+                        ((np.nan, 0.0, 0.75), "no gaze point")]:
+        result = planner.plan(held, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+        assert isinstance(result, Refusal) and match in result.reason
+
+
+def test_subverbs_come_from_the_affordance_table_and_the_state(planner):
+    snapshot = planner.world.initial_snapshot()
+    reach = planner.plan(snapshot, PrimitiveRequest("reach", "pitcher_lid"))
+    holding = planned_outcome(planner.world, snapshot, reach)
+    # The lid is on the pitcher: open fits, close does not.
+    opened = planner.plan(holding, PrimitiveRequest("manipulate", "pitcher"))
+    assert isinstance(opened, Plan) and opened.subverb == "open"
+    closing = planner.plan(holding, PrimitiveRequest("manipulate", "pitcher", subverb="close"))
+    assert isinstance(closing, Refusal) and "on its seat" in closing.reason
+    wrong = planner.plan(holding, PrimitiveRequest("manipulate", "pitcher", subverb="stir"))
+    assert isinstance(wrong, Refusal) and "not allowed" in wrong.reason
+    assert_within_limits(planner, holding, opened)

@@ -1,0 +1,89 @@
+"""Ruckig joint trajectories: limits, chained segments with non-zero via velocities, stops,
+re-timing for the tool speed."""
+
+import numpy as np
+import pytest
+
+from gaze_autonomy.autonomy.trajectory import (
+    JointState,
+    PlanningError,
+    check_limits,
+    gen3_planning_limits,
+    plan_joint_path,
+    plan_stop,
+    retime_for_tool_speed,
+)
+
+LIMITS = gen3_planning_limits()
+Q0 = np.zeros(7)
+Q1 = np.array([0.4, -0.3, 0.2, 0.5, -0.2, 0.3, 0.1])
+Q2 = np.array([0.8, -0.1, 0.0, 0.9, -0.4, 0.5, 0.3])
+
+
+def test_a_segment_goes_from_state_to_state_within_every_limit():
+    trajectory = plan_joint_path(JointState.at_rest(Q0), [Q1], LIMITS)
+    np.testing.assert_allclose(trajectory.value(0.0).q, Q0, atol=1e-12)
+    end = trajectory.final
+    np.testing.assert_allclose(end.q, Q1, atol=1e-9)
+    np.testing.assert_allclose(end.v, 0.0, atol=1e-9)
+    assert check_limits(trajectory, LIMITS) == []
+    # Held at the end afterwards, and at the start before it.
+    np.testing.assert_allclose(trajectory.value(trajectory.end_s + 5.0).q, Q1, atol=1e-9)
+
+
+def test_chained_segments_pass_their_vias_with_the_given_velocity():
+    via_v = 0.3 * (Q2 - Q0) / np.max(np.abs(Q2 - Q0)) * LIMITS.velocity
+    trajectory = plan_joint_path(JointState.at_rest(Q0), [Q1, Q2], LIMITS, via_velocities=[via_v])
+    t_via = trajectory.segments[0].duration
+    at_via = trajectory.value(t_via)
+    np.testing.assert_allclose(at_via.q, Q1, atol=1e-9)
+    np.testing.assert_allclose(at_via.v, via_v, atol=1e-9)
+    assert np.linalg.norm(at_via.v) > 0.1
+    assert check_limits(trajectory, LIMITS) == []
+    # Moving through the via is quicker than stopping there.
+    stopping = plan_joint_path(JointState.at_rest(Q0), [Q1, Q2], LIMITS)
+    assert trajectory.duration < stopping.duration
+
+
+def test_a_trajectory_may_start_moving_online_update_from_the_current_state():
+    moving = JointState(Q1, 0.5 * LIMITS.velocity, np.zeros(7))
+    trajectory = plan_joint_path(moving, [Q2], LIMITS)
+    np.testing.assert_allclose(trajectory.value(0.0).v, moving.v, atol=1e-9)
+    assert check_limits(trajectory, LIMITS) == []
+
+
+def test_the_stop_brings_velocity_and_acceleration_to_zero_within_the_limits():
+    moving = JointState(Q1, 0.8 * LIMITS.velocity, 0.5 * LIMITS.acceleration)
+    stop = plan_stop(moving, LIMITS)
+    np.testing.assert_allclose(stop.final.v, 0.0, atol=1e-9)
+    np.testing.assert_allclose(stop.final.a, 0.0, atol=1e-9)
+    assert check_limits(stop, LIMITS) == []
+    assert stop.duration < 3.0
+
+
+def test_retiming_slows_the_trajectory_until_the_sampled_speed_is_within_bound():
+    lever_m = 0.8  # a tool 0.8 m out on every joint: speed = 0.8 · |v|
+
+    def speed(q, v):
+        return lever_m * np.linalg.norm(v, axis=1)
+
+    fast = plan_joint_path(JointState.at_rest(Q0), [Q2], LIMITS)
+    _, _, v, _ = fast.sample(0.01)
+    assert speed(None, v).max() > 0.25
+
+    def plan(limits):
+        return plan_joint_path(JointState.at_rest(Q0), [Q2], limits)
+
+    slow, peak, limits = retime_for_tool_speed(plan, speed, LIMITS, 0.25)
+    _, _, v, _ = slow.sample(0.005)
+    assert speed(None, v).max() <= 0.25 + 1e-6
+    assert peak <= 0.25
+    assert slow.duration > fast.duration
+    assert check_limits(slow, LIMITS) == []
+
+
+def test_bad_waypoints_are_refused():
+    with pytest.raises(PlanningError, match="not finite"):
+        plan_joint_path(JointState.at_rest(Q0), [np.full(7, np.nan)], LIMITS)
+    with pytest.raises(PlanningError, match="via_velocities"):
+        plan_joint_path(JointState.at_rest(Q0), [Q1, Q2], LIMITS, via_velocities=np.zeros((2, 7)))
