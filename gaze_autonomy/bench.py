@@ -11,7 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-from gaze_autonomy.io_atomic import write_text_atomic
+from gaze_autonomy.io_atomic import check_output_file, write_text_atomic
 
 BENCH_MODULES = (
     "gaze_autonomy.scene.bench",  # sim_realtime_factor
@@ -36,11 +36,13 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False) -> dict:
 
 
 def _cmd_bench(args) -> int:
+    if args.out:
+        check_output_file(Path(args.out), "--out")
     figures = run_benchmarks(only=args.only, quick=args.quick)
     text = json.dumps(figures, indent=2, sort_keys=True)
     print(text)
     if args.out:
-        write_text_atomic(Path(args.out), text + "\n")
+        write_text_atomic(Path(args.out), text + "\n", "--out")
     return 0
 
 

@@ -29,6 +29,15 @@ class GazeError(GazeAutonomyError):
     """Gaze geometry was asked something it cannot answer (bad camera model, bad shapes)."""
 
 
+class UsageError(GazeAutonomyError):
+    """Command-line options that are out of range or do not go together."""
+
+
+class OutputError(GazeAutonomyError):
+    """An output file or folder cannot be written where asked (a folder or file in the way,
+    no permission, a read-only file system)."""
+
+
 class ActivityError(ConfigError):
     """An activity description (the person's task script) is malformed."""
 

@@ -1,11 +1,24 @@
-"""Shared fixtures: the real recordings in ../shared/data (skipped where absent)."""
+"""Shared fixtures: the real recordings in ../shared/data (skipped where absent); the fixed
+hypothesis profile; the bad-input battery's counts in the test summary."""
 
+import os
 from pathlib import Path
 
 import pytest
+from bad_input import COUNTS
+from hypothesis import settings
+
+# Every run repeats exactly (CI included): derandomized examples, no deadline (a busy 2-core
+# machine misses any fixed one), no example database between runs. HYPOTHESIS_PROFILE=explore
+# draws fresh random examples, more of them, for hunting locally.
+settings.register_profile("ci", derandomize=True, deadline=None, database=None,
+                          print_blob=True)
+settings.register_profile("explore", max_examples=200, deadline=None)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = REPO.parent / "shared" / "data"
+# A checkout's ../shared/data; GAZE_AUTONOMY_SHARED_DATA points a git worktree elsewhere.
+SHARED_DATA = Path(os.environ.get("GAZE_AUTONOMY_SHARED_DATA") or REPO.parent / "shared" / "data")
 
 
 @pytest.fixture(scope="session")
@@ -27,3 +40,19 @@ def tiny_corpus(tmp_path_factory) -> Path:
         progress=False,
     )
     return out
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The bad-input battery's inputs tried, per reader and per command, and how each ended."""
+    if not COUNTS:
+        return
+    tr = terminalreporter
+    tr.section("bad-input battery: inputs tried")
+    for kind in ("reader", "command"):
+        names = sorted({n for k, n, _ in COUNTS if k == kind})
+        for name in names:
+            refused, accepted = COUNTS[(kind, name, "refused")], COUNTS[(kind, name, "accepted")]
+            tr.write_line(f"{kind:8} {name:36} {refused + accepted:4} tried: {refused:4} refused"
+                          f" (exit 2, one line), {accepted:4} valid and accepted")
+    total = sum(COUNTS.values())
+    tr.write_line(f"{'':8} {'all':36} {total:4} tried; none ended in a traceback")

@@ -71,7 +71,7 @@ def test_gaze_subcommand_writes_the_csv_and_a_summary(tmp_path, capsys):
 
 
 def test_gaze_subcommand_reports_a_bad_recording(tmp_path, capsys):
-    assert cli.main(["gaze", str(tmp_path / "missing"), "--out", str(tmp_path / "g.csv")]) == 1
+    assert cli.main(["gaze", str(tmp_path / "missing"), "--out", str(tmp_path / "g.csv")]) == 2
     assert "not a folder" in capsys.readouterr().err
     assert not (tmp_path / "g.csv").exists()
 

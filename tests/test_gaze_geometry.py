@@ -419,10 +419,12 @@ def test_gaze_table_invalid_without_head_pose_and_config_errors(tmp_path):
     with pytest.raises(GazeError, match="GOAS window is 1; expected an integer >= 2"):
         angles.goas_rad_s(t, np.zeros((6, 1)), np.ones(6, dtype=bool), window=1)
     del rec.poses["ball"]
-    with pytest.raises(GazeError, match="no poses for body 'ball'; bodies: box, head"):
+    with pytest.raises(
+        GazeError, match=r"poses.csv: no poses for body 'ball' .*; bodies with poses: box, head"
+    ):
         compute_gaze_table(rec, base_dir=tmp_path)
     rec.poses.clear()  # an eye-tracker import: no motion capture at all
-    with pytest.raises(GazeError, match="no poses for body 'head'; bodies: none"):
+    with pytest.raises(GazeError, match=r"no poses for body 'head' .*; bodies with poses: none"):
         compute_gaze_table(rec, base_dir=tmp_path)
 
 

@@ -149,6 +149,6 @@ def test_the_generate_command(tmp_path, capsys):
     folder = out / "s01_instant_coffee_t1"
     validate_recording(folder)
     assert not (folder / TRUTH_DIR).exists()
-    assert main(["generate", "--out", str(out), "--activities", "make_tea"]) == 1
+    assert main(["generate", "--out", str(out), "--activities", "make_tea"]) == 2
     with pytest.raises(ActivityError, match="shipped: cleaning_sponge"):
         generate_corpus(out, activities="make_tea")

@@ -453,10 +453,10 @@ def test_pupil_core_csv_errors_name_the_line_and_column(pupil_core_export, tmp_p
     with pytest.raises(RecordingError, match=r"line 5: 'abc' is not a number \(column norm_pos_x"):
         import_recording("pupil-core", pupil_core_export, tmp_path / "rec")
     path.write_text("\n".join(lines[:2] + ["1002.6,2,0.9"]) + "\n")
-    with pytest.raises(RecordingError, match=r"line 3: 3 fields; the header has 9"):
+    with pytest.raises(RecordingError, match=r"line 3: 3 fields; must be 9, as in the header"):
         import_recording("pupil-core", pupil_core_export, tmp_path / "rec")
     path.write_text("\n".join([lines[0]] + [line.replace(",0.98,", ",,", 1) for line in lines[1:]]))
-    with pytest.raises(RecordingError, match=r"line 2: '' is not a number \(column confidence\)"):
+    with pytest.raises(RecordingError, match=r"line 2: '' is not a number \(column confidence;"):
         import_recording("pupil-core", pupil_core_export, tmp_path / "rec")
     path.write_text("gaze_timestamp,norm_pos_x,norm_pos_y\n1.0,0.5,0.5\n")
     with pytest.raises(RecordingError, match=r"line 1: missing column 'confidence'"):

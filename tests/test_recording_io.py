@@ -349,10 +349,10 @@ def test_malformed_json_names_line_and_column(folder):
             ("confidence", "1.5"),
             "gaze.csv line 6: confidence 1.5 (column confidence; must be in [0, 1])",
         ),
-        ("gaze.csv", ("confidence", ""), "gaze.csv line 6: '' is not a number (column confidence)"),
+        ("gaze.csv", ("confidence", ""), "gaze.csv line 6: '' is not a number (column confidence;"),
         ("gaze.csv", ("v", "3.5"), "gaze.csv line 6: only one of u, v is missing (columns u,v"),
-        ("gaze.csv", ("t", "inf"), "gaze.csv line 6: inf is not finite (column t)"),
-        ("poses.csv", ("y", "abc"), "poses.csv line 6: 'abc' is not a number (column y)"),
+        ("gaze.csv", ("t", "inf"), "gaze.csv line 6: inf is not finite (column t;"),
+        ("poses.csv", ("y", "abc"), "poses.csv line 6: 'abc' is not a number (column y;"),
     ],
 )
 def test_bad_values_name_file_line_and_column(folder, file, edit, expected):

@@ -151,7 +151,7 @@ def test_malformed_yaml_names_the_file_line_and_column(tmp_path):
     with pytest.raises(ConfigError) as e:
         load_scenario(path)
     assert str(path) in str(e.value)
-    assert re.search(r"line \d+, column \d+: malformed YAML", str(e.value))
+    assert re.search(r"malformed YAML at line \d+, column \d+: ", str(e.value))
 
 
 def test_unknown_key_names_the_key_path_and_the_allowed_keys(tmp_path):
@@ -186,7 +186,8 @@ def test_wrong_shape_and_unsupported_choices_name_the_allowed_values(tmp_path):
         ),
         "  - name: spoon\n    pose: {xyz: [0.12, -0.06, 0.75], rpy_deg: [0.0, 0.0, 0.0]}": (
             "  - name: spoon\n    seated_on: pitcher",
-            "objects[3].seated_on is set, but 'spoon' is not a lid or cap; lids and caps: "
+            "objects[3].seated_on is set, but 'spoon' is not a lid or cap; only lids and caps"
+            " sit on containers: "
             "coffee_can_lid, pitcher_lid, spray_bottle_cap",
         ),
         "time_step_s: 0.01": (
@@ -220,7 +221,9 @@ def test_missing_activity_object_is_named(tmp_path):
         "  - name: spoon\n    pose: {xyz: [0.12, -0.06, 0.75], rpy_deg: [0.0, 0.0, 0.0]}\n", ""
     )
     path = _write(tmp_path, text)
-    with pytest.raises(ConfigError, match="objects lack spoon; activity 'powdered_drink' uses"):
+    with pytest.raises(
+        ConfigError, match="objects lack spoon; must place all that activity 'powdered_drink' uses"
+    ):
         load_scenario(path)
 
 

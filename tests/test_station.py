@@ -279,15 +279,14 @@ def test_view_command_records_a_standalone_html_replay(tmp_path, capsys):
 def test_view_command_rejects_a_duration_that_is_not_positive_seconds(duration, capsys):
     from gaze_autonomy.cli import main
 
-    with pytest.raises(SystemExit):
-        main(["view", "--scenario", "cleaning_sponge", "--duration", duration])
+    assert main(["view", "--scenario", "cleaning_sponge", "--duration", duration]) == 2
     assert f"'{duration}' is not a finite duration in seconds > 0" in capsys.readouterr().err
 
 
 def test_view_command_names_an_unknown_scenario(capsys):
     from gaze_autonomy.cli import main
 
-    assert main(["view", "--scenario", "make_tea"]) == 1
+    assert main(["view", "--scenario", "make_tea"]) == 2
     assert "shipped: cleaning_sponge, instant_coffee, powdered_drink" in capsys.readouterr().err
 
 

@@ -11,18 +11,24 @@ def run_stats(corpus_dir: Path, out: Path, shared_dir: Path | None, progress: bo
 
     Returns (stats, table text, figure path).
     """
+    from gaze_autonomy.errors import UsageError
     from gaze_autonomy.evaluation.corpus_stats import (
         format_stats_table,
         statistics,
         without_histograms,
         write_histograms,
     )
-    from gaze_autonomy.io_atomic import write_text_atomic
+    from gaze_autonomy.io_atomic import check_output_file, write_text_atomic
 
-    stats = statistics(Path(corpus_dir), shared_dir, progress=progress)
     out = Path(out)
-    write_text_atomic(out, json.dumps(without_histograms(stats), indent=2) + "\n")
+    if out.suffix.lower() == ".png":
+        raise UsageError(f"--out {out}: the histograms go to {out.name}; give a .json name")
+    check_output_file(out, "--out")
+    check_output_file(out.with_suffix(".png"), "--out (its .png beside it)")
+    stats = statistics(Path(corpus_dir), shared_dir, progress=progress)
+    # The figure first: if it fails, no JSON claims a finished run.
     figure = write_histograms(stats, out.with_suffix(".png"))
+    write_text_atomic(out, json.dumps(without_histograms(stats), indent=2) + "\n", "--out")
     return stats, format_stats_table(stats), figure
 
 

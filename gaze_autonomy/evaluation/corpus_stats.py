@@ -229,31 +229,33 @@ def corpus_statistics(
     verbs: dict[str, list] = {}
     targets: dict[str, list] = {}
     steps: Counter = Counter()
-    for folder in tqdm(folders, desc="stats", unit="rec", disable=not progress):
-        rec = read_recording(folder)
-        ev = detect_eye_movements_px(
-            rec.gaze.t_s, rec.gaze.uv_px, rec.meta.camera, rec.gaze.confidence > 0, config
-        )
-        events.append(ev)
-        fixation_durations.append(ev.fixations["duration_s"])
-        saccade_amplitudes.append(ev.saccades["amplitude_deg"])
-        activity = rec.meta.activity or "(none)"
-        steps[activity] += len(rec.gaze)
-        if not rec.labels:
-            continue
-        try:
-            table = compute_gaze_table(rec, base_dir=folder)
-        except GazeAutonomyError as e:
-            skipped.append(f"{folder.name}: {e}")
-            continue
-        columns = tuple(table.column_names)
-        fix_obj = fixation_objects(ev, table.gaze_object, len(columns))
-        lead, missing = gaze_leads_s(rec, ev, fix_obj, columns)
-        leads += lead
-        missing_leads += missing
-        verb, target = step_classes(rec, table.gaze_object, table.goa_rad, columns)
-        verbs.setdefault(activity, []).extend(verb.tolist())
-        targets.setdefault(activity, []).extend(target.tolist())
+    # Closed (its line ended) even when a recording fails, so an error gets its own line.
+    with tqdm(folders, desc="stats", unit="rec", disable=not progress) as bar:
+        for folder in bar:
+            rec = read_recording(folder)
+            ev = detect_eye_movements_px(
+                rec.gaze.t_s, rec.gaze.uv_px, rec.meta.camera, rec.gaze.confidence > 0, config
+            )
+            events.append(ev)
+            fixation_durations.append(ev.fixations["duration_s"])
+            saccade_amplitudes.append(ev.saccades["amplitude_deg"])
+            activity = rec.meta.activity or "(none)"
+            steps[activity] += len(rec.gaze)
+            if not rec.labels:
+                continue
+            try:
+                table = compute_gaze_table(rec, base_dir=folder)
+            except GazeAutonomyError as e:
+                skipped.append(f"{folder.name}: {e}")
+                continue
+            columns = tuple(table.column_names)
+            fix_obj = fixation_objects(ev, table.gaze_object, len(columns))
+            lead, missing = gaze_leads_s(rec, ev, fix_obj, columns)
+            leads += lead
+            missing_leads += missing
+            verb, target = step_classes(rec, table.gaze_object, table.goa_rad, columns)
+            verbs.setdefault(activity, []).extend(verb.tolist())
+            targets.setdefault(activity, []).extend(target.tolist())
 
     activities = {}
     for activity in sorted(steps):

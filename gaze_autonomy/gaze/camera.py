@@ -25,6 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from gaze_autonomy.errors import GazeError
+from gaze_autonomy.recording import types as recording_types
 from gaze_autonomy.recording.types import CameraIntrinsics, PoseXyzQuat
 from gaze_autonomy.transforms import compose, invert, quat_rotate, transform_points
 
@@ -218,9 +219,8 @@ def pixel_to_ray_floats(u: float, v: float, cam: CameraIntrinsics) -> tuple[floa
 
 
 def pixels_in_image(uv_px: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
-    """Whether each pixel (N, 2) lies on the image (False for NaN)."""
-    uv_px = _as_rows(uv_px, 2, "uv_px")
-    return ((uv_px >= -0.5) & (uv_px <= (cam.width - 0.5, cam.height - 0.5))).all(axis=1)
+    """Whether each pixel (N, 2) lies on the image (False for NaN); shapes checked."""
+    return recording_types.pixels_in_image(_as_rows(uv_px, 2, "uv_px"), cam)
 
 
 def pixel_in_image_floats(u: float, v: float, cam: CameraIntrinsics) -> bool:

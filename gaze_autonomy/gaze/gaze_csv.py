@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from gaze_autonomy.gaze.gaze_table import GazeConfig, GazeTable, compute_gaze_table
-from gaze_autonomy.io_atomic import write_text_atomic
+from gaze_autonomy.io_atomic import check_output_file, write_text_atomic
 
 
 def gaze_csv_header(table: GazeTable) -> list[str]:
@@ -61,7 +61,8 @@ def gaze_recording_to_csv(
     from gaze_autonomy.recording.io import read_recording
 
     recording_dir = Path(recording_dir)
+    check_output_file(Path(out_csv), "--out")
     recording = read_recording(recording_dir)
     table = compute_gaze_table(recording, config or GazeConfig(), base_dir=recording_dir)
-    write_text_atomic(Path(out_csv), gaze_table_csv(table))
+    write_text_atomic(Path(out_csv), gaze_table_csv(table), "--out")
     return table

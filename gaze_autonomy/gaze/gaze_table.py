@@ -29,6 +29,7 @@ from gaze_autonomy.gaze.pose_interpolation import DEFAULT_MAX_POSE_GAP_S, interp
 from gaze_autonomy.gaze.raycast import NO_TARGET, cast_gaze
 from gaze_autonomy.gaze.rays import DEFAULT_MIN_CONFIDENCE, world_gaze_rays
 from gaze_autonomy.gaze.targets import GazeTargets, targets_from_recording
+from gaze_autonomy.recording.io import POSES_FILE
 from gaze_autonomy.recording.types import HEAD_BODY, Recording
 from gaze_autonomy.transforms import quat_to_matrix
 
@@ -94,20 +95,27 @@ class GazeTable:
 
 
 def body_poses_at(
-    recording: Recording, body: str, t_s: np.ndarray, max_gap_s: float
+    recording: Recording, body: str, t_s: np.ndarray, max_gap_s: float, where: str = "recording"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(p_WB (N, 3), R_WB (N, 3, 3), ok (N,)) of a recorded body at the gaze times."""
+    """(p_WB (N, 3), R_WB (N, 3, 3), ok (N,)) of a recorded body at the gaze times.
+
+    ``where`` names the poses file in the error raised when the body has no poses.
+    """
     if body not in recording.poses:
         raise GazeError(
-            f"recording has no poses for body '{body}';"
-            f" bodies: {allowed(recording.poses) or 'none'}"
+            f"{where}: no poses for body '{body}' (the gaze needs the head's and every meta"
+            f" object's); bodies with poses: {allowed(recording.poses) or 'none'}"
         )
     p, q, ok = interpolate_poses(recording.poses[body], t_s, max_gap_s)
     return p, quat_to_matrix(q), ok
 
 
 def recording_object_poses(
-    recording: Recording, targets: GazeTargets, t_s: np.ndarray, max_gap_s: float
+    recording: Recording,
+    targets: GazeTargets,
+    t_s: np.ndarray,
+    max_gap_s: float,
+    where: str = "recording",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(p_WO (N, K, 3), R_WO (N, K, 3, 3), ok (N,)) of the targets' objects; ok = all known."""
     n, k = len(t_s), targets.n_objects
@@ -115,7 +123,7 @@ def recording_object_poses(
     R_WO = np.empty((n, k, 3, 3))
     ok = np.ones(n, dtype=bool)
     for j, name in enumerate(targets.names):
-        p_WO[:, j], R_WO[:, j], ok_j = body_poses_at(recording, name, t_s, max_gap_s)
+        p_WO[:, j], R_WO[:, j], ok_j = body_poses_at(recording, name, t_s, max_gap_s, where)
         ok &= ok_j
     return p_WO, R_WO, ok
 
@@ -138,8 +146,10 @@ def compute_gaze_table(
     gaze = recording.gaze
     t_s = np.asarray(gaze.t_s, dtype=float)
     n = len(t_s)
-    p_WH, R_WH, head_ok = body_poses_at(recording, HEAD_BODY, t_s, config.max_pose_gap_s)
-    p_WO, R_WO, objects_ok = recording_object_poses(recording, targets, t_s, config.max_pose_gap_s)
+    where = str(Path(base_dir) / POSES_FILE) if base_dir is not None else "recording"
+    gap = config.max_pose_gap_s
+    p_WH, R_WH, head_ok = body_poses_at(recording, HEAD_BODY, t_s, gap, where)
+    p_WO, R_WO, objects_ok = recording_object_poses(recording, targets, t_s, gap, where)
     origin, direction, valid = world_gaze_rays(
         gaze.uv_px, gaze.confidence, recording.meta.camera, recording.meta.head_T_camera,
         p_WH, R_WH, config.min_confidence, valid_in=head_ok & objects_ok,

@@ -27,9 +27,10 @@ from pathlib import Path
 import yaml
 
 from gaze_autonomy.activity_objects import activity_path
-from gaze_autonomy.errors import ActivityError, allowed
+from gaze_autonomy.errors import ActivityError, ConfigError, allowed
 from gaze_autonomy.recording.labels import RELEASING_SUBVERBS
 from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.shipped_files import read_config_text, yaml_error_text
 
 ROLES = ("dominant", "other")
 SUBVERBS = (
@@ -109,11 +110,15 @@ def load_activity(name_or_path: str | Path) -> Activity:
     path = activity_path(name_or_path)
     where = str(path)
     try:
-        root = yaml.compose(path.read_text(encoding="utf-8"))
+        root = yaml.compose(read_config_text(path, "activity", ActivityError))
     except yaml.YAMLError as e:
-        raise ActivityError(f"activity '{where}': not valid YAML: {e}") from None
+        raise ActivityError(
+            f"activity '{where}': malformed YAML at {yaml_error_text(e)}; must be a YAML mapping"
+        ) from None
     if root is None:
-        raise ActivityError(f"activity '{where}': the file is empty")
+        raise ActivityError(
+            f"activity '{where}': the file is empty; must be a mapping with keys {_keys(Activity)}"
+        )
     activity = _build(Activity, root, where, "")
     activity.source = where
     validate_activity(activity)
@@ -150,7 +155,7 @@ def _build(schema, node, where: str, key: str):
             if name not in fields:
                 _fail(where, k_node, sub, f"is not a known key; known: {_keys(schema)}")
             if name in values:
-                _fail(where, k_node, sub, "appears twice")
+                _fail(where, k_node, sub, "appears twice; each key must appear once")
             values[name] = _build(hints[name], v_node, where, sub)
         return schema(**values)
     if not isinstance(node, yaml.ScalarNode):
@@ -159,7 +164,7 @@ def _build(schema, node, where: str, key: str):
         try:
             return float(node.value)
         except ValueError:
-            _fail(where, node, key, f"'{node.value}' is not a number")
+            _fail(where, node, key, f"'{node.value}' is not a number; must be a number")
     return node.value
 
 
@@ -172,6 +177,17 @@ def grasp_frames(name: str) -> list[str]:
     from gaze_autonomy.scene.catalogue import object_spec
 
     return [n for n in object_spec(name).frames if n == "grasp" or n.startswith("grasp_")]
+
+
+def scenario_file(activity: Activity) -> Path:
+    """The YAML file of the activity's scenario: a shipped name, or a path (relative paths
+    from the activity file's folder); ConfigError if there is none."""
+    from gaze_autonomy.scene.scenario import scenario_path
+
+    ref = Path(activity.scenario)
+    if ref.suffix in (".yaml", ".yml") and not ref.is_absolute() and activity.source:
+        ref = Path(activity.source).parent / ref
+    return scenario_path(ref)
 
 
 def validate_activity(activity: Activity) -> None:
@@ -187,20 +203,33 @@ def validate_activity(activity: Activity) -> None:
         fail("name", "is empty; give the activity a name")
     if not activity.scenario:
         fail("scenario", "is empty; name the scenario that lays out the workspace")
+    try:
+        scenario_file(activity)
+    except ConfigError:
+        from gaze_autonomy.scene.scenario import scenario_names
+
+        fail(
+            "scenario",
+            f"'{activity.scenario}' is neither a shipped scenario nor a YAML file (relative"
+            f" to the activity file); shipped: {allowed(scenario_names())}",
+        )
     if not activity.objects:
-        fail("objects", "is empty; list the activity's objects")
+        fail("objects", "is empty; must list the activity's objects")
     for i, name in enumerate(activity.objects):
         if name not in OBJECT_NAMES:
             fail(f"objects[{i}]", f"'{name}' is not a known object; known: {allowed(OBJECT_NAMES)}")
         if activity.objects.index(name) != i:
-            fail(f"objects[{i}]", f"'{name}' appears twice")
+            fail(f"objects[{i}]", f"'{name}' appears twice; names must be unique")
     if not activity.actions:
-        fail("actions", "is empty")
+        fail("actions", "is empty; must list at least one action")
     places = (*activity.objects, SUPPORT_SURFACE_NAME)
     held_by = {role: "" for role in ROLES}
     for a, action in enumerate(activity.actions):
         if not action.steps:
-            fail(f"actions[{a}].steps", f"is empty (action '{action.name}')")
+            fail(
+                f"actions[{a}].steps",
+                f"is empty (action '{action.name}'); must list at least one step",
+            )
         for s, step in enumerate(action.steps):
             key = f"actions[{a}].steps[{s}]"
             for r, role in enumerate(step.release):
@@ -233,7 +262,7 @@ def validate_activity(activity: Activity) -> None:
             fail(
                 "actions",
                 f"end with the {role} hand still holding '{held_by[role]}'; "
-                "set it down or release it",
+                "must set it down or release it",
             )
 
 
@@ -262,13 +291,16 @@ def _check_primitive(prim, key, places, holding, other_holding, fail, object_spe
         )
     if prim.verb == "reach":
         if prim.held:
-            fail(f"{key}.held", f"is '{prim.held}'; a reach starts with an empty hand")
+            fail(f"{key}.held", f"is '{prim.held}'; must be empty: a reach starts empty-handed")
         if holding:
             fail(key, f"reaches for '{prim.target}' while the hand still holds '{holding}'")
         if prim.target == surface:
-            fail(f"{key}.target", "is the support surface; a reach grasps an object")
+            fail(f"{key}.target", "is the support surface; a reach must grasp an object")
         if prim.target == other_holding:
-            fail(f"{key}.target", f"'{prim.target}' is held by the other hand")
+            fail(
+                f"{key}.target",
+                f"'{prim.target}' is held by the other hand; a reach must target a free object",
+            )
         grasps = grasp_frames(prim.target)
         if prim.frame and prim.frame not in grasps:
             fail(
@@ -292,7 +324,7 @@ def _check_primitive(prim, key, places, holding, other_holding, fail, object_spe
             f"is '{prim.held}', but the hand holds {repr(holding) if holding else 'nothing'}",
         )
     if prim.target == prim.held:
-        fail(f"{key}.target", f"is the held object '{prim.held}' itself")
+        fail(f"{key}.target", f"is the held object '{prim.held}' itself; must be another place")
     if prim.verb == "set_down" and prim.target != surface:
         fail(f"{key}.target", f"'{prim.target}' is not a support; allowed: {surface}")
     if prim.subverb in CONTAINER_SUBVERBS and "contents" not in object_spec(prim.held).frames:

@@ -7,7 +7,9 @@ def _cmd_generate(args) -> int:
     import time
 
     from gaze_autonomy.human.generator import generate_corpus
+    from gaze_autonomy.io_atomic import check_output_dir
 
+    check_output_dir(Path(args.out), "--out")
     start = time.perf_counter()
     paths = generate_corpus(
         Path(args.out),
@@ -27,12 +29,14 @@ def _cmd_generate(args) -> int:
 
 
 def _cmd_replay(args) -> int:
+    from gaze_autonomy.errors import UsageError
     from gaze_autonomy.human.replay import replay_recording
-    from gaze_autonomy.io_atomic import write_text_atomic
+    from gaze_autonomy.io_atomic import check_output_file, write_text_atomic
 
     if not (args.meshcat or args.record):
-        print("nothing to show: give --meshcat (live viewer) and/or --record FILE.html")
-        return 2
+        raise UsageError("nothing to show: give --meshcat (live viewer) and/or --record FILE.html")
+    if args.record:
+        check_output_file(Path(args.record), "--record")
     from pydrake.geometry import Meshcat
 
     meshcat = Meshcat()
@@ -43,7 +47,7 @@ def _cmd_replay(args) -> int:
         + ", ".join(summary.labels)
     )
     if args.record:
-        write_text_atomic(Path(args.record), meshcat.StaticHtml())
+        write_text_atomic(Path(args.record), meshcat.StaticHtml(), "--record")
         print(f"wrote {args.record}")
     if args.meshcat:
         import time

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from gaze_autonomy.activity_objects import activity_names
-from gaze_autonomy.human.activity import Activity, load_activity
+from gaze_autonomy.human.activity import Activity, load_activity, scenario_file
 from gaze_autonomy.human.gaze_model import (
     EyeEvents,
     FixationPlan,
@@ -473,28 +473,38 @@ def generate_corpus(
     from tqdm import tqdm
 
     from gaze_autonomy.errors import ConfigError
+    from gaze_autonomy.scene.scenario import load_scenario
 
     if not 1 <= subjects <= 10:
         raise ConfigError(f"--subjects is {subjects}; allowed: 1..10 (the paper's ten subjects)")
     if trials < 1:
         raise ConfigError(f"--trials is {trials}; allowed: 1 or more")
+    if processes is not None and processes < 1:
+        raise ConfigError(
+            f"--processes is {processes}; allowed: 1 or more (leave it out for one per core)"
+        )
+    if seed < 0:
+        raise ConfigError(f"--seed is {seed}; allowed: 0 or more")
+    names = resolve_activities(activities)
+    for name in names:  # a bad activity or scenario file fails here, before any trial
+        load_scenario(scenario_file(load_activity(name)))
     jobs = [
         (a, s, k, seed, str(out_dir), truth)
         for s in range(subjects)
-        for a in resolve_activities(activities)
+        for a in names
         for k in range(1, trials + 1)
     ]
     processes = processes or min(len(jobs), os.cpu_count() or 1)
-    bar = tqdm(total=len(jobs), desc="generate", unit="trial", disable=not progress)
     paths = []
-    if processes > 1:
-        with multiprocessing.get_context("fork").Pool(processes) as pool:
-            for path in pool.imap_unordered(_job, jobs):
-                paths.append(Path(path))
+    # The bar is closed (its line ended) even when a trial fails, so an error gets its own line.
+    with tqdm(total=len(jobs), desc="generate", unit="trial", disable=not progress) as bar:
+        if processes > 1:
+            with multiprocessing.get_context("fork").Pool(processes) as pool:
+                for path in pool.imap_unordered(_job, jobs):
+                    paths.append(Path(path))
+                    bar.update()
+        else:
+            for job in jobs:
+                paths.append(Path(_job(job)))
                 bar.update()
-    else:
-        for job in jobs:
-            paths.append(Path(_job(job)))
-            bar.update()
-    bar.close()
     return sorted(paths)

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gaze_autonomy.recording.io import read_recording
+from gaze_autonomy.errors import RecordingError
+from gaze_autonomy.recording.io import GAZE_FILE, read_recording
 from gaze_autonomy.recording.labels import step_labels
 from gaze_autonomy.viz.camera import set_workspace_camera
 
@@ -79,6 +80,25 @@ def _colour(name: str):
         return (0.7, 0.7, 0.7, 1.0)
 
 
+def replay_frame_times(
+    t_gaze_s: np.ndarray, t_start_s: float, t_end_s: float | None, where: str
+) -> np.ndarray:
+    """The animation's frame times from ``t_start_s`` to ``t_end_s`` (default: the last gaze
+    sample); RecordingError if that span is empty or outside the recording."""
+    last = float(t_gaze_s[-1])
+    end = last if t_end_s is None else min(float(t_end_s), last)
+    for name, value in (("--start", t_start_s), ("--end", t_end_s)):
+        if value is not None and not (np.isfinite(value) and value >= 0.0):
+            raise RecordingError(f"{where}: {name} {value}; must be a finite time >= 0 s")
+    if not t_start_s < end:
+        raise RecordingError(
+            f"{where}: nothing to replay from --start {t_start_s:g} s to"
+            f" {'--end ' if t_end_s is not None else ''}{end:g} s; --start must be before"
+            f" --end and the gaze's end (it runs from {float(t_gaze_s[0]):g} s to {last:g} s)"
+        )
+    return np.arange(t_start_s, end, 1.0 / FRAMES_PER_SECOND)
+
+
 def replay_recording(
     path: Path, meshcat, t_start_s: float = 0.0, t_end_s: float | None = None
 ) -> ReplaySummary:
@@ -98,11 +118,15 @@ def replay_recording(
 
     folder = Path(path)
     rec = read_recording(folder)
+    t_gaze = rec.gaze.t_s
+    if not len(t_gaze):
+        raise RecordingError(
+            f"{folder / GAZE_FILE}: no gaze samples; replay shows a recording with gaze"
+            " (a motion-capture-only import has none: import the eye tracker into it)"
+        )
+    frames_t = replay_frame_times(t_gaze, t_start_s, t_end_s, str(folder / GAZE_FILE))
     table = compute_gaze_table(rec, base_dir=folder)
     labels = step_labels(rec, rec.gaze.t_s)
-    t_gaze = rec.gaze.t_s
-    t_end_s = float(t_gaze[-1]) if t_end_s is None else min(t_end_s, float(t_gaze[-1]))
-    frames_t = np.arange(t_start_s, t_end_s, 1.0 / FRAMES_PER_SECOND)
 
     def pose_at(body: str, t: np.ndarray):
         traj = rec.poses[body]
@@ -185,7 +209,7 @@ def replay_recording(
     meshcat.PublishRecording()
     return ReplaySummary(
         frames=len(frames_t),
-        duration_s=float(t_end_s - t_start_s),
+        duration_s=float(len(frames_t) / FRAMES_PER_SECOND),
         labels=[_label_text(*k) for k in keys],
         valid_gaze_fraction=float(np.mean(table.valid)),
     )

@@ -8,11 +8,10 @@ nearest the head; their hands rest on the table in front of them.
 """
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
-from gaze_autonomy.human.activity import Activity
+from gaze_autonomy.human.activity import Activity, scenario_file
 from gaze_autonomy.human.motion import Pose
 from gaze_autonomy.transforms import (
     compose,
@@ -125,11 +124,7 @@ def make_workspace(activity: Activity, rng: np.random.Generator) -> Workspace:
     from gaze_autonomy.scene.catalogue import TABLE_TOP_SIZE_M
     from gaze_autonomy.scene.scenario import load_scenario, object_poses
 
-    scenario_ref = Path(activity.scenario)
-    base = Path(activity.source).parent if activity.source else Path(".")
-    if scenario_ref.suffix in (".yaml", ".yml") and not scenario_ref.is_absolute():
-        scenario_ref = base / scenario_ref
-    scenario = load_scenario(scenario_ref)
+    scenario = load_scenario(scenario_file(activity))
     placed = {o.name: o for o in scenario.objects}
     missing = [n for n in activity.objects if n not in placed]
     if missing:

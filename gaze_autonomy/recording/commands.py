@@ -4,6 +4,7 @@ import argparse
 from pathlib import Path
 
 from gaze_autonomy.errors import RecordingError
+from gaze_autonomy.io_atomic import check_output_dir
 
 
 def _resolution(text: str) -> tuple[int, int]:
@@ -33,6 +34,7 @@ def _import(args) -> int:
     from gaze_autonomy.recording.importers.c3d import parse_body_specs
     from gaze_autonomy.recording.summary import format_summary, summarize_recording
 
+    check_output_dir(args.out, "--out")
     rec = import_recording(
         args.format,
         args.src,

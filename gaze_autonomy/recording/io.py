@@ -25,6 +25,7 @@ import numpy as np
 
 from gaze_autonomy.errors import ModelError, RecordingError, allowed
 from gaze_autonomy.io_atomic import atomic_directory
+from gaze_autonomy.packages import resolve_uri
 from gaze_autonomy.recording.types import (
     HAND_BODIES,
     HANDS,
@@ -41,7 +42,6 @@ from gaze_autonomy.recording.types import (
     Recording,
     SupportSurface,
 )
-from gaze_autonomy.scene.packages import resolve_uri
 
 META_FILE = "meta.json"
 GAZE_FILE = "gaze.csv"
@@ -341,7 +341,13 @@ class _Table:
     def __init__(self, where: str, text: str, header: tuple[str, ...]):
         self.where = where
         with _no_cyclic_gc():
-            rows = list(csv.reader(io.StringIO(text, newline="")))
+            reader = csv.reader(io.StringIO(text, newline=""))
+            try:
+                rows = list(reader)
+            except csv.Error as e:
+                raise RecordingError(
+                    f"{where} line {reader.line_num}: not CSV ({e}); must be CSV text"
+                ) from None
             if not rows or tuple(rows[0]) != header:
                 got = ",".join(rows[0]) if rows else "(empty file)"
                 raise RecordingError(
@@ -371,7 +377,8 @@ class _Table:
                     float(s)
                 except ValueError:
                     raise RecordingError(
-                        f"{self.where} line {i + 2}: {s!r} is not a number (column {name})"
+                        f"{self.where} line {i + 2}: {s!r} is not a number (column {name};"
+                        " must be a decimal number)"
                     ) from None
             raise
 
@@ -388,7 +395,8 @@ def _require_finite(where: str, name: str, values: np.ndarray, lines: np.ndarray
     i = _first_row(bad)
     if i is not None:
         raise RecordingError(
-            f"{where} line {lines[i]}: {values[i].tolist()} is not finite (column {name})"
+            f"{where} line {lines[i]}: {values[i].tolist()} is not finite (column {name};"
+            " must be a finite number)"
         )
 
 
@@ -418,11 +426,15 @@ def _check_gaze(where: str, g: GazeSamples, lines: np.ndarray) -> None:
     i = _first_row(nan_u != nan_v)
     if i is not None:
         raise RecordingError(
-            f"{where} line {lines[i]}: only one of u, v is missing (columns u,v; both or neither)"
+            f"{where} line {lines[i]}: only one of u, v is missing (columns u,v; must be"
+            " both or neither)"
         )
     i = _first_row(np.isinf(g.uv_px).any(axis=1))
     if i is not None:
-        raise RecordingError(f"{where} line {lines[i]}: infinite pixel (columns u,v)")
+        raise RecordingError(
+            f"{where} line {lines[i]}: infinite pixel (columns u,v; must be finite, or empty"
+            " for no gaze)"
+        )
     c = g.confidence
     i = _first_row(~((c >= 0.0) & (c <= 1.0)))
     if i is not None:
@@ -471,12 +483,13 @@ def _check_labels(where: str, labels: list[LabelSegment], lines: np.ndarray, met
         for name, value in (("t_start", seg.t_start_s), ("t_end", seg.t_end_s)):
             if not (_is_number(value) and math.isfinite(value)):
                 raise RecordingError(
-                    f"{where} line {line}: {value!r} is not finite (column {name})"
+                    f"{where} line {line}: {value!r} is not finite (column {name};"
+                    " must be a finite number)"
                 )
         if not seg.t_end_s > seg.t_start_s:
             raise RecordingError(
                 f"{where} line {line}: t_end {seg.t_end_s!r} is not after t_start"
-                f" {seg.t_start_s!r} (columns t_start,t_end)"
+                f" {seg.t_start_s!r} (columns t_start,t_end; a segment must end after it starts)"
             )
         if seg.hand not in HANDS:
             raise RecordingError(
@@ -504,27 +517,39 @@ def known_bodies(meta: Meta) -> tuple[str, ...]:
 # --------------------------------------------------------------------------------- reading
 
 
-def _read_text(path: Path) -> str:
+def read_text_file(path: Path, what: str = "a recording@1 folder holds it") -> str:
+    """A UTF-8 text file's contents; RecordingError naming the file if it is missing, a folder,
+    unreadable or not UTF-8 (``what`` says what the file should be)."""
+    path = Path(path)
     try:
         return path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise RecordingError(f"{path}: missing (a recording@1 folder holds it)") from None
+        raise RecordingError(f"{path}: missing ({what})") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{path}: is a folder; must be a file ({what})") from None
     except UnicodeDecodeError as e:
-        raise RecordingError(f"{path}: not UTF-8 text ({e})") from None
+        raise RecordingError(
+            f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); must be UTF-8"
+        ) from None
+    except OSError as e:
+        raise RecordingError(f"{path}: cannot read ({e.strerror}); must be readable") from None
+
 
 
 def _read_meta(folder: Path) -> Meta:
     where = str(folder / META_FILE)
     try:
-        d = json.loads(_read_text(folder / META_FILE))
+        d = json.loads(read_text_file(folder / META_FILE))
     except json.JSONDecodeError as e:
-        raise RecordingError(f"{where} line {e.lineno} column {e.colno}: {e.msg}") from None
+        raise RecordingError(
+            f"{where} line {e.lineno} column {e.colno}: {e.msg}; must be a JSON object"
+        ) from None
     return meta_from_json(d, where)
 
 
 def _read_gaze(folder: Path) -> GazeSamples:
     where = str(folder / GAZE_FILE)
-    table = _Table(where, _read_text(folder / GAZE_FILE), GAZE_HEADER)
+    table = _Table(where, read_text_file(folder / GAZE_FILE), GAZE_HEADER)
     g = GazeSamples(
         t_s=table.floats("t"),
         uv_px=np.stack(
@@ -538,7 +563,7 @@ def _read_gaze(folder: Path) -> GazeSamples:
 
 def _read_poses(folder: Path, meta: Meta) -> dict[str, BodyTrajectory]:
     where = str(folder / POSES_FILE)
-    table = _Table(where, _read_text(folder / POSES_FILE), POSES_HEADER)
+    table = _Table(where, read_text_file(folder / POSES_FILE), POSES_HEADER)
     t = table.floats("t")
     body = np.array(table.columns["body"], dtype=object).reshape(table.n)
     xyz = np.stack([table.floats(c) for c in ("x", "y", "z")], axis=1)
@@ -559,7 +584,7 @@ def _read_labels(folder: Path, meta: Meta) -> list[LabelSegment] | None:
     if not path.exists():
         return None
     where = str(path)
-    table = _Table(where, _read_text(path), LABELS_HEADER)
+    table = _Table(where, read_text_file(path), LABELS_HEADER)
     t_start, t_end = table.floats("t_start"), table.floats("t_end")
     c = table.columns
     labels = [
@@ -582,7 +607,10 @@ def read_recording(path: Path) -> Recording:
     """Loads a recording@1 folder, checking every row; raises RecordingError on any fault."""
     folder = Path(path)
     if not folder.is_dir():
-        raise RecordingError(f"{folder}: not a folder (a recording@1 is a folder with {META_FILE})")
+        raise RecordingError(
+            f"{folder}: not a folder; a recording@1 must be a folder holding {META_FILE},"
+            f" {GAZE_FILE}, {POSES_FILE} (and {LABELS_FILE})"
+        )
     meta = _read_meta(folder)
     return Recording(
         meta=meta,
@@ -607,7 +635,10 @@ def validate_recording(path: Path) -> Recording:
         try:
             resolve_uri(mesh, folder)
         except ModelError as e:
-            raise RecordingError(f"{folder / META_FILE}: key '{key}': {e}") from None
+            raise RecordingError(
+                f"{folder / META_FILE}: key '{key}': {e}; must name a mesh file (relative to"
+                " the folder, absolute, or package://gaze_autonomy/...)"
+            ) from None
     return rec
 
 

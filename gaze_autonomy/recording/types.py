@@ -31,6 +31,15 @@ class CameraIntrinsics:
     distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
+def pixels_in_image(uv_px: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
+    """Whether each pixel (..., 2) lies on ``cam``'s image (False for NaN).
+
+    Pixel centres sit at integers, so the image spans [-0.5, width - 0.5] × [-0.5, height - 0.5].
+    """
+    uv_px = np.asarray(uv_px, dtype=float)
+    return ((uv_px >= -0.5) & (uv_px <= (cam.width - 0.5, cam.height - 0.5))).all(axis=-1)
+
+
 @dataclass(frozen=True)
 class PoseXyzQuat:
     """A rigid transform as a translation (m) and a unit quaternion (w, x, y, z)."""

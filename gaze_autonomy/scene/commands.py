@@ -13,7 +13,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from gaze_autonomy.io_atomic import write_bytes_atomic, write_text_atomic
+from gaze_autonomy.io_atomic import (
+    check_output_dir,
+    check_output_file,
+    write_bytes_atomic,
+    write_text_atomic,
+)
 from gaze_autonomy.viz.camera import set_workspace_camera
 
 RECORDING_FPS = 30.0
@@ -56,9 +61,9 @@ def export_station_diagram(scenario_name: str, out_dir: Path) -> list[Path]:
     from gaze_autonomy.scene.scenario import load_scenario
     from gaze_autonomy.scene.station import build_station
 
+    out_dir = check_output_dir(Path(out_dir), "--out")
     diagram, _ = build_station(load_scenario(scenario_name))
     dot_text = stable_graphviz(diagram.GetGraphvizString(max_depth=1))
-    out_dir = Path(out_dir)
     dot_path = out_dir / "station.dot"
     write_text_atomic(dot_path, dot_text)
     written = [dot_path]
@@ -78,6 +83,8 @@ def _cmd_view(args) -> int:
     from gaze_autonomy.scene.station import simulate_scripted
 
     scenario = load_scenario(args.scenario)
+    if args.record:
+        check_output_file(Path(args.record), "--record")
     meshcat = None
     if args.meshcat or args.record:
         from pydrake.geometry import Meshcat, MeshcatParams
@@ -108,7 +115,7 @@ def _cmd_view(args) -> int:
     if args.record:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-        write_text_atomic(Path(args.record), meshcat.StaticHtml())
+        write_text_atomic(Path(args.record), meshcat.StaticHtml(), "--record")
         print(f"recording: {args.record}")
     if args.meshcat and sys.stdin.isatty():
         input("meshcat stays up until you press Enter ... ")

@@ -1,50 +1,15 @@
-"""Where the models live, and how package://gaze_autonomy/... URIs resolve.
+"""The models for Drake: registering ``package://gaze_autonomy`` with a PackageMap.
 
-In a source checkout the models are ``<repo>/models`` (``models/package.xml``); in an installed
-wheel they are ``gaze_autonomy/_models``. Either way ``package://gaze_autonomy/sdf/...`` names
-``models/sdf/...``.
+Finding the models and resolving URIs live one level down, in :mod:`gaze_autonomy.packages`
+(recordings use them too); they are imported here for the scene's callers.
 """
 
-from pathlib import Path
+from gaze_autonomy.packages import PACKAGE_NAME, models_dir, resolve_uri
 
-from gaze_autonomy.errors import ModelError
-
-PACKAGE_NAME = "gaze_autonomy"
-_URI_PREFIX = f"package://{PACKAGE_NAME}/"
-
-
-def models_dir() -> Path:
-    """The folder holding ``package.xml`` and ``sdf/``."""
-    here = Path(__file__).resolve()
-    candidates = [here.parents[1] / "_models", here.parents[2] / "models"]
-    for candidate in candidates:
-        if (candidate / "package.xml").is_file():
-            return candidate
-    raise ModelError(
-        "cannot find the gaze_autonomy models: no package.xml in "
-        + " or ".join(str(c) for c in candidates)
-    )
+__all__ = ["PACKAGE_NAME", "add_to_package_map", "models_dir", "resolve_uri"]
 
 
 def add_to_package_map(package_map) -> None:
     """Registers the models with a Drake PackageMap (e.g. ``parser.package_map()``)."""
     if not package_map.Contains(PACKAGE_NAME):
         package_map.Add(PACKAGE_NAME, str(models_dir()))
-
-
-def resolve_uri(uri: str, base_dir: Path | None = None) -> Path:
-    """The file a ``package://gaze_autonomy/...`` URI, absolute path or relative path names.
-
-    Relative paths are taken relative to ``base_dir`` (e.g. a recording folder).
-    """
-    if uri.startswith("package://"):
-        if not uri.startswith(_URI_PREFIX):
-            raise ModelError(f"unknown package in URI '{uri}'; known packages: {PACKAGE_NAME}")
-        path = models_dir() / uri[len(_URI_PREFIX):]
-    else:
-        path = Path(uri)
-        if not path.is_absolute() and base_dir is not None:
-            path = Path(base_dir) / path
-    if not path.is_file():
-        raise ModelError(f"'{uri}' resolves to {path}, which does not exist")
-    return path

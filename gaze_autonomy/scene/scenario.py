@@ -18,7 +18,12 @@ from pathlib import Path
 import numpy as np
 
 from gaze_autonomy.errors import ConfigError, allowed
-from gaze_autonomy.shipped_files import shipped_names, shipped_yaml_path
+from gaze_autonomy.shipped_files import (
+    read_config_text,
+    shipped_names,
+    shipped_yaml_path,
+    yaml_error_text,
+)
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
@@ -159,7 +164,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     from pydrake.common.yaml import yaml_load_typed
 
     path = scenario_path(name_or_path)
-    text = path.read_text(encoding="utf-8")
+    text = read_config_text(path, "scenario")
     check_yaml_against_schema(text, Scenario, source=str(path))
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
@@ -183,10 +188,9 @@ def check_yaml_against_schema(
     try:
         root = yaml.compose(text)
     except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(e, "problem", None) or str(e)
-        raise ConfigError(f"{kind} '{source}': {where}malformed YAML: {problem}") from None
+        raise ConfigError(
+            f"{kind} '{source}': malformed YAML at {yaml_error_text(e)}; must be a YAML mapping"
+        ) from None
     if root is None:
         raise ConfigError(f"{kind} '{source}': the file is empty; expected a mapping of keys")
     _check_node(root, schema, "", f"{kind} '{source}'")
@@ -340,14 +344,15 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>") -> None:
             continue
         key = f"objects[{i}].seated_on"
         if placement.seated_on not in names:
-            fail(key, f"'{placement.seated_on}' is not an object of this scenario; "
-                 f"objects: {allowed(names)}")
+            fail(key, f"'{placement.seated_on}' is not an object of this scenario; must be one"
+                 f" of its objects: {allowed(names)}")
         # Only a lid's own container has the seat it was shaped for (containers rest on
         # the table, so this also rules out stacking lids).
         fits_on = object_spec(placement.name).fits_on
         if fits_on is None:
             lids = [n for n in OBJECT_NAMES if object_spec(n).fits_on]
-            fail(key, f"is set, but '{placement.name}' is not a lid or cap; lids and caps: "
+            fail(key, f"is set, but '{placement.name}' is not a lid or cap; only lids and caps sit"
+                 " on containers: "
                  f"{allowed(lids)}")
         if placement.seated_on != fits_on:
             fail(key, f"'{placement.seated_on}' is not the container '{placement.name}' closes; "
@@ -360,7 +365,8 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>") -> None:
         if missing:
             fail(
                 "objects",
-                f"lack {allowed(missing)}; activity '{scenario.activity}' uses "
+                f"lack {allowed(missing)}; must place all that activity '{scenario.activity}'"
+                " uses: "
                 f"{allowed(activity_objects[scenario.activity])}",
             )
 

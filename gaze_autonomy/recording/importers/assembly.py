@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from gaze_autonomy.errors import RecordingError, allowed
-from gaze_autonomy.gaze.camera import pixels_in_image
-from gaze_autonomy.recording.io import camera_from_json
+from gaze_autonomy.recording.io import camera_from_json, read_text_file
 from gaze_autonomy.recording.summary import stream_stats
 from gaze_autonomy.recording.types import (
     HANDS,
@@ -35,8 +34,12 @@ from gaze_autonomy.recording.types import (
     PoseXyzQuat,
     Recording,
     SupportSurface,
+    pixels_in_image,
 )
 
+# Longest span of one imported recording (a week): beyond it a time is wrong, and float64
+# seconds would lose the sample spacing.
+MAX_SPAN_S = 7 * 24 * 3600.0
 DEFAULT_SUPPORT_SURFACE = SupportSurface(name="table", height=0.75)
 # With no eye tracker there is no scene camera; this one only fills meta.json's required
 # field (recorded as such in the report) until an eye-tracker import replaces it.
@@ -86,8 +89,13 @@ def read_vendor_csv(
     a row's field count is not the header's (``kind`` names the file in the message).
     """
     path = Path(path)
-    reader = csv.DictReader(io.StringIO(path.read_text(encoding="utf-8"), newline=""))
-    columns = reader.fieldnames or []
+    reader = csv.DictReader(io.StringIO(read_text_file(path, kind), newline=""))
+    try:
+        columns = reader.fieldnames or []
+    except csv.Error as e:
+        raise RecordingError(
+            f"{path} line {reader.line_num}: not CSV ({e}); must be CSV text"
+        ) from None
     missing = [c for c in required if c not in columns]
     if missing:
         raise RecordingError(
@@ -95,17 +103,31 @@ def read_vendor_csv(
             f" {', '.join(required)}); found {', '.join(columns) or 'no header'}"
         )
     rows, lines = [], []
-    for row in reader:
+    for row in _csv_rows(reader, path):
         # DictReader keeps extra fields under the key None and fills missing ones with None.
         if None in row or None in row.values():
             extra = row.pop(None, [])
             fields = sum(v is not None for v in row.values()) + len(extra)
             raise RecordingError(
-                f"{path} line {reader.line_num}: {fields} fields; the header has {len(columns)}"
+                f"{path} line {reader.line_num}: {fields} fields; must be {len(columns)}, as"
+                f" in the header"
             )
         rows.append(row)
         lines.append(reader.line_num)
     return rows, lines
+
+
+def _csv_rows(reader: csv.DictReader, path: Path):
+    """The reader's rows; a malformed line (e.g. a NUL byte) is a RecordingError naming it."""
+    while True:
+        try:
+            yield next(reader)
+        except StopIteration:
+            return
+        except csv.Error as e:
+            raise RecordingError(
+            f"{path} line {reader.line_num}: not CSV ({e}); must be CSV text"
+        ) from None
 
 
 def csv_number(text: str, path: Path, line: int, column: str, empty: float | None = None):
@@ -117,8 +139,30 @@ def csv_number(text: str, path: Path, line: int, column: str, empty: float | Non
         return float(text)
     except ValueError:
         raise RecordingError(
-            f"{path} line {line}: {text!r} is not a number (column {column})"
+            f"{path} line {line}: {text!r} is not a number (column {column}; must be a number)"
         ) from None
+
+
+def _numbers(value) -> bool:
+    if isinstance(value, list | tuple):
+        return all(_numbers(v) for v in value)
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def number_array(value, path: Path, key: str, expected: str) -> np.ndarray:
+    """A (nested) list of numbers from a vendor's JSON or msgpack as a float64 array.
+
+    RecordingError naming the file and the key, and ``expected``, for text, booleans, nulls or
+    ragged rows.
+    """
+    if _numbers(value):
+        try:
+            return np.array(value, dtype=float)
+        except ValueError:
+            pass  # ragged rows
+    text = repr(value)
+    text = text if len(text) <= 60 else text[:57] + "..."
+    raise RecordingError(f"{path}: key '{key}' is {text}; must be {expected}")
 
 
 def export_file(src: Path, name: str, export: str) -> Path:
@@ -134,13 +178,18 @@ def load_camera_file(path: Path) -> tuple[CameraIntrinsics, PoseXyzQuat | None, 
     """A ``--camera FILE.json`` (meta.json's camera object, head_T_camera optional):
     (camera, head_T_camera or None, where the camera came from, for the report)."""
     path = Path(path)
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RecordingError(f"{path}: camera file not found") from None
-    except json.JSONDecodeError as e:
-        raise RecordingError(f"{path} line {e.lineno} column {e.colno}: {e.msg}") from None
+    d = read_json_file(path, "the --camera file: meta.json's camera object")
     return (*camera_from_json(d, str(path)), f"--camera {path}")
+
+
+def read_json_file(path: Path, what: str):
+    """A UTF-8 JSON file parsed; RecordingError naming the file (and line) if it is not one."""
+    try:
+        return json.loads(read_text_file(path, what))
+    except json.JSONDecodeError as e:
+        raise RecordingError(
+            f"{path} line {e.lineno} column {e.colno}: {e.msg}; must be JSON ({what})"
+        ) from None
 
 
 def sort_and_drop_repeats(t_raw: np.ndarray, confidence: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -178,6 +227,12 @@ def gaze_recording(
         start_value = start.item()
     else:
         t_s, start_value = np.zeros(0), None
+    span = float(t_s[-1]) if len(t_s) else 0.0
+    if not span <= MAX_SPAN_S:
+        raise RecordingError(
+            f"{src}: times run from {t_raw[0]!r} to {t_raw[-1]!r} {gaze.unit}, {span:.3g} s;"
+            f" one recording must span at most {MAX_SPAN_S:g} s (a time is wrong)"
+        )
     valid = ~np.isnan(uv[:, 0])
     # The gaze pipeline's own test (pixel centres at integers), so the count is what it drops.
     outside = valid & ~pixels_in_image(uv, camera)

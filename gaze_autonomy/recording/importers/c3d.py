@@ -19,6 +19,8 @@ a body that is a scene object gets ``center_of_mass`` (0, 0, 0) and the mesh giv
 """
 
 import fnmatch
+import math
+import struct
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -46,6 +48,7 @@ from gaze_autonomy.transforms import matrix_to_quat
 
 UNIT_TO_M = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
 MIN_MARKERS = 3
+MIN_RATE_HZ = 1e-3
 # Ratio of the 2nd to the 1st principal spread of the present markers below which the
 # rotation about their line is undetermined.
 COLLINEAR_RATIO = 1e-6
@@ -125,11 +128,57 @@ def parse_body_specs(specs: list[str]) -> dict[str, list[str]]:
     return bodies
 
 
+C3D_BLOCK = 512
+C3D_MAGIC = 0x50
+# Processor byte -> byte order of the header's words: Intel, DEC (little-endian), MIPS (big).
+PROCESSORS = {84: "<", 85: "<", 86: ">"}
+
+
+def check_c3d_layout(path: Path) -> None:
+    """Checks that ``path`` is as long as its C3D header says, before ezc3d reads it.
+
+    ezc3d loops forever on some files cut short inside the parameter section, so the
+    header's own sizes are checked first: the parameter blocks, the data start and the
+    frames × (4 words per point + the analog samples) × word size.
+    """
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        header = f.read(C3D_BLOCK)
+        if len(header) < C3D_BLOCK or header[1] != C3D_MAGIC or header[0] < 2:
+            raise RecordingError(
+                f"{path}: no C3D header (a C3D file must start with a {C3D_BLOCK}-byte header"
+                f" whose second byte is {C3D_MAGIC})"
+            )
+        start = (header[0] - 1) * C3D_BLOCK
+        f.seek(start)
+        parameters = f.read(4)
+    if len(parameters) < 4 or parameters[3] not in PROCESSORS:
+        raise RecordingError(
+            f"{path}: truncated or damaged: no parameter section at byte {start}; must be a"
+            " whole C3D file"
+        )
+    end = start + parameters[2] * C3D_BLOCK
+    order = PROCESSORS[parameters[3]]
+    points, analog, first, last = struct.unpack(order + "HHHH", header[2:10])
+    (data_block,) = struct.unpack(order + "H", header[16:18])
+    # A negative point scale means float samples (4 bytes), else integers (2). Only its sign
+    # is needed: the sign bit's byte in Intel, DEC and MIPS floats.
+    sign_byte = {84: 15, 85: 13, 86: 12}[parameters[3]]
+    word = 4 if header[sign_byte] & 0x80 else 2
+    frames = max(last - first + 1, 0)
+    needed = max(end, (data_block - 1) * C3D_BLOCK + frames * (4 * points + analog) * word)
+    if size < needed:
+        raise RecordingError(
+            f"{path}: truncated: {size} bytes, but its header describes {needed} (parameters,"
+            f" {frames} frames of {points} points); must be a whole C3D file"
+        )
+
+
 def _point_parameter(params: dict, key: str, path: Path):
     try:
         return params["POINT"][key]["value"]
     except KeyError:
-        raise RecordingError(f"{path}: no POINT:{key} parameter") from None
+        raise RecordingError(f"{path}: no POINT:{key} parameter; a C3D file must have it") from None
 
 
 def read_c3d_poses(src: Path, bodies: dict[str, list[str]]) -> MocapPoses:
@@ -141,13 +190,22 @@ def read_c3d_poses(src: Path, bodies: dict[str, list[str]]) -> MocapPoses:
         raise RecordingError(f"{src}: not found (give the .c3d file)")
     if not bodies:
         raise RecordingError(f"{src}: no --body NAME=MARKER_GLOB given; nothing to import")
+    check_c3d_layout(src)
     try:
         c3d = ezc3d.c3d(str(src))
-    except RuntimeError as e:
-        raise RecordingError(f"{src}: not a readable c3d file ({e})") from None
+    except (RuntimeError, OSError, ValueError, IndexError) as e:
+        reason = str(e).split(":")[0].strip() or type(e).__name__
+        raise RecordingError(
+            f"{src}: not a readable c3d file ({reason}); must be a C3D motion-capture file"
+        ) from None
     params = c3d["parameters"]
     labels = [str(s) for s in _point_parameter(params, "LABELS", src)]
-    rate_hz = float(np.asarray(_point_parameter(params, "RATE", src)).ravel()[0])
+    rates = np.asarray(_point_parameter(params, "RATE", src), dtype=float).ravel()
+    rate_hz = float(rates[0]) if rates.size else math.nan
+    if not (math.isfinite(rate_hz) and rate_hz >= MIN_RATE_HZ):
+        raise RecordingError(
+            f"{src}: POINT:RATE is {rate_hz!r}; must be a finite frame rate >= {MIN_RATE_HZ:g} Hz"
+        )
     units = [str(u) for u in _point_parameter(params, "UNITS", src)]
     unit = units[0].strip().lower() if units else ""
     if unit not in UNIT_TO_M:

@@ -14,7 +14,6 @@ centre is nearest the principal point is assumed (Invisible 1088×1080, Neon 160
 unless a resolution is given. The report says which source was used.
 """
 
-import json
 import math
 from pathlib import Path
 
@@ -29,6 +28,8 @@ from gaze_autonomy.recording.importers.assembly import (
     export_file,
     gaze_recording,
     load_camera_file,
+    number_array,
+    read_json_file,
     read_vendor_csv,
 )
 from gaze_autonomy.recording.types import CameraIntrinsics, Recording
@@ -59,22 +60,28 @@ PUPIL_INVISIBLE_DEFAULT = CameraIntrinsics(
 
 
 def _scene_camera(path: Path, resolution: tuple[int, int] | None) -> tuple[CameraIntrinsics, str]:
-    try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as e:
-        raise RecordingError(f"{path} line {e.lineno} column {e.colno}: {e.msg}") from None
+    d = read_json_file(path, "Pupil Cloud scene camera intrinsics")
+    keys = "'camera_matrix' and 'distortion_coefficients' (or 'dist_coefs')"
+    if not isinstance(d, dict):
+        raise RecordingError(
+            f"{path}: holds a JSON {type(d).__name__}; must be an object with {keys}"
+        )
     key = next((k for k in ("distortion_coefficients", "dist_coefs") if k in d), None)
     if "camera_matrix" not in d or key is None:
+        raise RecordingError(f"{path}: needs keys {keys}; has {', '.join(sorted(d)) or 'none'}")
+    K = number_array(d["camera_matrix"], path, "camera_matrix", "a 3×3 list of numbers")
+    dist = number_array(d[key], path, key, "5 or 8 numbers").ravel()
+    if K.shape != (3, 3) or not np.isfinite(K).all():
         raise RecordingError(
-            f"{path}: needs keys 'camera_matrix' and 'distortion_coefficients' (or 'dist_coefs');"
-            f" has {', '.join(sorted(d)) or 'none'}"
+            f"{path}: key 'camera_matrix' has shape {K.shape}; must be 3×3 finite numbers"
         )
-    K = np.asarray(d["camera_matrix"], dtype=float)
-    dist = np.asarray(d[key], dtype=float).ravel()
-    if K.shape != (3, 3) or len(dist) not in (5, 8) or not np.isfinite(K).all():
+    if len(dist) not in (5, 8) or not np.isfinite(dist).all():
         raise RecordingError(
-            f"{path}: camera_matrix {K.shape} must be 3×3 and {key} must have 5 or 8 values"
-            f" (has {len(dist)})"
+            f"{path}: key '{key}' has {len(dist)} values; must be 5 or 8 finite numbers"
+        )
+    if not (K[0, 0] > 0 and K[1, 1] > 0):
+        raise RecordingError(
+            f"{path}: key 'camera_matrix' has focal lengths {K[0, 0]!r}, {K[1, 1]!r}; must be > 0"
         )
     cx, cy = K[0, 2], K[1, 2]
     if resolution is None:
@@ -115,10 +122,10 @@ def read_pupil_cloud_gaze(path: Path) -> ImportedGaze:
     for i, (r, line) in enumerate(zip(rows, lines, strict=True)):
         try:
             t_ns[i] = int(r["timestamp [ns]"])
-        except ValueError:
+        except (ValueError, OverflowError):
             raise RecordingError(
                 f"{path} line {line}: {r['timestamp [ns]']!r} is not an integer"
-                " (column timestamp [ns])"
+                " (column timestamp [ns]; must be an integer of nanoseconds within int64)"
             ) from None
         for k, column in enumerate(("gaze x [px]", "gaze y [px]")):
             xy[i, k] = csv_number(r[column], path, line, column, empty=math.nan)

@@ -20,7 +20,6 @@ gets the system-clock (UTC epoch) value, from its ``start_time_system_s`` and
 """
 
 import ast
-import json
 import math
 from pathlib import Path
 
@@ -36,6 +35,8 @@ from gaze_autonomy.recording.importers.assembly import (
     export_file,
     gaze_recording,
     load_camera_file,
+    number_array,
+    read_json_file,
     read_vendor_csv,
 )
 from gaze_autonomy.recording.types import CameraIntrinsics, Recording
@@ -64,10 +65,13 @@ def read_world_intrinsics(
     """The scene camera of a Pupil ``world.intrinsics`` file (radial model only)."""
     try:
         data = _decode(msgpack.unpackb(Path(path).read_bytes(), raw=False, strict_map_key=False))
-    except (msgpack.UnpackException, ValueError) as e:
-        raise RecordingError(f"{path}: not a msgpack intrinsics file ({e})") from None
+    except (msgpack.UnpackException, ValueError, TypeError) as e:
+        raise RecordingError(
+            f"{path}: not a msgpack intrinsics file ({e}); must be what Pupil's"
+            " Camera_Model.save writes"
+        ) from None
     if not isinstance(data, dict):
-        raise RecordingError(f"{path}: holds a {type(data).__name__}, not a map of resolutions")
+        raise RecordingError(f"{path}: holds a {type(data).__name__}; must be a map of resolutions")
     entries = {}
     for key, value in data.items():
         if key == "version":
@@ -76,7 +80,7 @@ def read_world_intrinsics(
             size = tuple(int(v) for v in ast.literal_eval(key))
         except (ValueError, SyntaxError, TypeError):
             raise RecordingError(
-                f"{path}: key {key!r} is not a resolution like '(1280, 720)'"
+                f"{path}: key {key!r} must be a resolution like '(1280, 720)'"
             ) from None
         entries[size] = value
     if not entries:
@@ -95,6 +99,11 @@ def read_world_intrinsics(
         )
     entry = entries[tuple(resolution)]
     key = f"({resolution[0]}, {resolution[1]})"
+    if not isinstance(entry, dict):
+        raise RecordingError(
+            f"{path}: entry {key} is a {type(entry).__name__}; must be a map with"
+            " camera_matrix, dist_coefs"
+        )
     for k in ("camera_matrix", "dist_coefs"):
         if k not in entry:
             raise RecordingError(f"{path}: entry {key} has no {k!r} (has {', '.join(entry)})")
@@ -104,12 +113,16 @@ def read_world_intrinsics(
             f"{path}: entry {key} has cam_type {cam_type!r}; recording@1 holds OpenCV radial"
             " distortion only (cam_type 'radial'); pass --camera FILE.json"
         )
-    K = np.asarray(entry["camera_matrix"], dtype=float)
-    dist = np.asarray(entry["dist_coefs"], dtype=float).ravel()
-    if K.shape != (3, 3) or len(dist) not in (5, 8):
+    K = number_array(entry["camera_matrix"], path, f"{key}.camera_matrix", "3×3 numbers")
+    dist = number_array(entry["dist_coefs"], path, f"{key}.dist_coefs", "5 or 8 numbers").ravel()
+    if K.shape != (3, 3) or not np.isfinite(K).all() or not (K[0, 0] > 0 and K[1, 1] > 0):
         raise RecordingError(
-            f"{path}: entry {key}: camera_matrix {K.shape} must be 3×3 and dist_coefs must"
-            f" have 5 or 8 values (has {len(dist)})"
+            f"{path}: entry {key}: camera_matrix {K.tolist()} must be 3×3 finite numbers"
+            " with focal lengths > 0"
+        )
+    if len(dist) not in (5, 8) or not np.isfinite(dist).all():
+        raise RecordingError(
+            f"{path}: entry {key}: dist_coefs has {len(dist)} values; must be 5 or 8 finite numbers"
         )
     return CameraIntrinsics(
         width=int(resolution[0]),
@@ -135,7 +148,8 @@ def read_gaze_positions(path: Path, camera: CameraIntrinsics) -> ImportedGaze:
     bad_t = np.flatnonzero(~np.isfinite(t))
     if bad_t.size:
         raise RecordingError(
-            f"{path} line {lines[bad_t[0]]}: time not finite (column gaze_timestamp)"
+            f"{path} line {lines[bad_t[0]]}: time not finite (column gaze_timestamp;"
+            " must be a finite number of seconds)"
         )
     bad_c = np.flatnonzero(~((confidence >= 0) & (confidence <= 1)))
     if bad_c.size:
@@ -161,6 +175,10 @@ def read_gaze_positions(path: Path, camera: CameraIntrinsics) -> ImportedGaze:
             ),
         },
     )
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def _find(folder: Path, name: str) -> Path | None:
@@ -203,14 +221,15 @@ def import_pupil_core(
     player_info = _find(folder, INFO_FILE)
     start = rec.meta.extra["original_start_time"]["gaze"]
     if player_info is not None and start["value"] is not None:
-        try:
-            d = json.loads(player_info.read_text(encoding="utf-8"))
-            system_s = (
-                float(d["start_time_system_s"]) + start["value"] - float(d["start_time_synced_s"])
-            )
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
-            raise RecordingError(
-                f"{player_info}: cannot read start_time_system_s/start_time_synced_s ({e})"
-            ) from None
+        d = read_json_file(player_info, "Pupil Player's recording info")
+        keys = ("start_time_system_s", "start_time_synced_s")
+        values = [d.get(k) if isinstance(d, dict) else None for k in keys]
+        for key, value in zip(keys, values, strict=True):
+            if not (_is_number(value) and math.isfinite(value)):
+                raise RecordingError(
+                    f"{player_info}: key '{key}' is {value!r}; must be a finite number of"
+                    f" seconds (the file needs {', '.join(keys)})"
+                )
+        system_s = float(values[0]) + start["value"] - float(values[1])
         start["utc_epoch_s"] = system_s
     return rec

@@ -35,6 +35,9 @@ from gaze_autonomy.recording.types import CameraIntrinsics, Recording
 GAZE_FILE = "gazedata.gz"
 SCENE_WIDTH_PX, SCENE_HEIGHT_PX = 1920, 1080
 SCENE_FOV_H_DEG, SCENE_FOV_V_DEG = 95.0, 63.0
+# gaze2d is normalised to the scene image (0..1); a little outside is gaze off the image,
+# far outside is a broken value.
+MAX_NORMALISED = 100.0
 TOBII_G3_DEFAULT = CameraIntrinsics(
     width=SCENE_WIDTH_PX,
     height=SCENE_HEIGHT_PX,
@@ -59,17 +62,26 @@ def read_tobii_gaze(path: Path, camera: CameraIntrinsics) -> ImportedGaze:
                     record = json.loads(line)
                 except json.JSONDecodeError as e:
                     raise RecordingError(
-                        f"{path} line {line_no} column {e.colno}: {e.msg}"
+                        f"{path} line {line_no} column {e.colno}: {e.msg}; each line must be"
+                        " one JSON object"
                     ) from None
                 kind = record.get("type") if isinstance(record, dict) else None
                 if kind != "gaze":
                     other_types[str(kind)] = other_types.get(str(kind), 0) + 1
                     continue
                 stamp, data = record.get("timestamp"), record.get("data")
-                if not isinstance(stamp, int | float) or not math.isfinite(stamp):
-                    raise RecordingError(f"{path} line {line_no}: timestamp {stamp!r} not a number")
+                if (
+                    not isinstance(stamp, int | float)
+                    or isinstance(stamp, bool)
+                    or not math.isfinite(stamp)
+                ):
+                    raise RecordingError(
+                        f"{path} line {line_no}: timestamp {stamp!r}; must be a finite number (s)"
+                    )
                 if not isinstance(data, dict):
-                    raise RecordingError(f"{path} line {line_no}: 'data' is not an object")
+                    raise RecordingError(
+                        f"{path} line {line_no}: 'data' is {data!r}; must be an object"
+                    )
                 t.append(float(stamp))
                 g = data.get("gaze2d")
                 if not data:
@@ -81,15 +93,27 @@ def read_tobii_gaze(path: Path, camera: CameraIntrinsics) -> ImportedGaze:
                 elif (
                     isinstance(g, list)
                     and len(g) == 2
-                    and all(isinstance(v, int | float) for v in g)
+                    and all(
+                        isinstance(v, int | float)
+                        and not isinstance(v, bool)
+                        and abs(v) <= MAX_NORMALISED
+                        for v in g
+                    )
                 ):
                     xy.append((float(g[0]), float(g[1])))
                 else:
                     raise RecordingError(
-                        f"{path} line {line_no}: data.gaze2d {g!r} is not two numbers"
+                        f"{path} line {line_no}: data.gaze2d {g!r}; must be two numbers in"
+                        f" [-{MAX_NORMALISED:g}, {MAX_NORMALISED:g}] (image widths, heights)"
                     )
     except (OSError, EOFError) as e:
-        raise RecordingError(f"{path}: not a readable gzip file ({e})") from None
+        raise RecordingError(
+            f"{path}: not a readable gzip file ({e}); must be Glasses 3's gzipped JSON lines"
+        ) from None
+    except UnicodeDecodeError as e:
+        raise RecordingError(
+            f"{path}: not UTF-8 inside the gzip ({e.reason}); must be UTF-8 JSON lines"
+        ) from None
     xy = np.array(xy, dtype=float).reshape(-1, 2)
     invalid = np.isnan(xy).any(axis=1)
     return ImportedGaze(

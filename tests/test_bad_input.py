@@ -1,0 +1,422 @@
+"""Bad input never ends in a traceback: every command and reader, fed broken files and options,
+exits with status 2 and one line naming the file (line, field) and what is allowed, and
+leaves no output behind.
+
+Readers: recording@1 (meta.json, gaze.csv, poses.csv, labels.csv), each importer (Pupil Cloud
+gaze.csv + scene_camera.json, Pupil Core gaze_positions.csv + world.intrinsics +
+info.player.json, Tobii Glasses 3 gazedata.gz, C3D, --camera JSON), scenario and activity
+YAML. Mutations come from hypothesis strategies (tests/bad_input.py): truncated files, wrong
+types, NaN and infinite numbers, time going backwards, missing and extra columns, other
+encodings, empty files. Then, per command: paths that do not exist, folders where files
+belong and the reverse, outputs that cannot be written (under a file; in /sys, which refuses
+new files even to root in a container — skipped where it does not), and option values out of
+range. The inputs tried are counted per reader and per command in the test summary.
+"""
+
+import gzip
+import json
+import shutil
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import pytest
+from bad_input import (
+    attempt,
+    csv_mutation,
+    gzip_bytes,
+    json_lines_mutation,
+    json_mutation,
+    refused,
+    tree_mutation,
+    yaml_mutation,
+)
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from gaze_autonomy.activity_objects import ACTIVITIES_DIR
+from gaze_autonomy.human.activity import load_activity
+from gaze_autonomy.recording.importers import import_recording
+from gaze_autonomy.recording.io import read_recording, write_recording
+from gaze_autonomy.recording.types import BodyTrajectory, GazeSamples, Recording
+from gaze_autonomy.scene.scenario import SCENARIOS_DIR, load_scenario
+
+SHARED = Path(__file__).resolve().parent  # for the real data, see `seeds`
+EXAMPLES = 25  # per hypothesis test: ~0.05 s each for the readers, the battery ~1 min in all
+BATTERY = settings(
+    max_examples=EXAMPLES,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+    deadline=None,
+)
+
+
+# ------------------------------------------------------------------------------- the seeds
+
+
+def _trimmed(rec: Recording, t_end_s: float) -> Recording:
+    """The first ``t_end_s`` seconds of a recording (gaze, poses, labels)."""
+    g = rec.gaze
+    k = g.t_s < t_end_s
+    poses = {
+        b: BodyTrajectory(p.t_s[p.t_s < t_end_s], p.xyz_m[p.t_s < t_end_s],
+                          p.quat_wxyz[p.t_s < t_end_s])
+        for b, p in rec.poses.items()
+    }
+    labels = [s for s in rec.labels if s.t_start_s < t_end_s]
+    labels = [replace(s, t_end_s=min(s.t_end_s, t_end_s)) for s in labels]
+    return Recording(rec.meta, GazeSamples(g.t_s[k], g.uv_px[k], g.confidence[k]), poses, labels)
+
+
+def _pupil_cloud_rows(shared: Path | None) -> str:
+    """The first 120 rows of the real Pupil Cloud export, or made-up rows of the same form."""
+    real = shared / "pupil_cloud_export" / "gaze.csv" if shared else None
+    if real is not None and real.is_file():
+        return "".join(real.read_text(encoding="utf-8").splitlines(keepends=True)[:121])
+    header = ("section id,recording id,timestamp [ns],gaze x [px],gaze y [px],worn,"
+              "fixation id,blink id,azimuth [deg],elevation [deg]\n")
+    t0 = 1_700_000_000_000_000_000
+    rows = [f"s1,r1,{t0 + 4_000_000 * i},{500 + i},{520 - i},1,,{'1' if 40 <= i < 44 else ''},0,0\n"
+            for i in range(120)]
+    return header + "".join(rows)
+
+
+def _tobii_lines(shared: Path | None) -> str:
+    real = shared / "tobii_glasses3" / "gazedata.gz" if shared else None
+    if real is not None and real.is_file():
+        with gzip.open(real, "rt", encoding="utf-8") as f:
+            return "".join(next(f) for _ in range(120))
+    lines = [{"type": "gaze", "timestamp": 0.01 * i,
+              "data": {} if i % 17 == 0 else {"gaze2d": [0.4 + 0.001 * i, 0.5]}}
+             for i in range(120)]
+    return "".join(json.dumps(x) + "\n" for x in lines)
+
+
+def _write_c3d(path: Path, labels, points_mm: np.ndarray, rate_hz: float, units="mm"):
+    import ezc3d
+
+    c3d = ezc3d.c3d()
+    c3d["parameters"]["POINT"]["RATE"]["value"] = [rate_hz]
+    c3d["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
+    c3d["parameters"]["POINT"]["UNITS"]["value"] = [units]
+    data = np.ones((4, *points_mm.shape[1:]))
+    data[:3] = points_mm
+    c3d["data"]["points"] = data
+    c3d.write(str(path))
+
+
+def _c3d_points(frames=20) -> np.ndarray:
+    """(3, 5, F) mm: a rigid five-marker cluster turning about z."""
+    layout = np.array([[0, 0, 0], [100, 0, 0], [0, 60, 0], [0, 0, 40], [80, 50, 10]], float)
+    angle = 0.04 * np.arange(frames)
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.zeros((frames, 3, 3))
+    R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = c, -s, s, c, 1
+    p = np.einsum("fij,nj->fni", R, layout) + [200.0, 300.0, 900.0]
+    return p.transpose(2, 1, 0)  # (3, N, F)
+
+
+@pytest.fixture(scope="module")
+def seeds(tmp_path_factory, request) -> Path:
+    """Valid inputs of every kind, each in its own folder, for the mutations to start from."""
+    from gaze_autonomy.human.generator import plan_trial, trial_recording
+
+    root = tmp_path_factory.mktemp("seeds")
+    shared = None
+    try:
+        shared = request.getfixturevalue("shared_data")
+    except pytest.skip.Exception:
+        pass  # no real recordings: generated rows of the same form
+    write_recording(_trimmed(trial_recording(plan_trial("powdered_drink", 0, 1, 0)), 2.0),
+                    root / "rec")
+    (root / "pupil_cloud").mkdir()
+    (root / "pupil_cloud" / "gaze.csv").write_text(_pupil_cloud_rows(shared), encoding="utf-8")
+    (root / "pupil_cloud" / "scene_camera.json").write_text(json.dumps({
+        "camera_matrix": [[766.3, 0.0, 543.6], [0.0, 766.4, 566.1], [0.0, 0.0, 1.0]],
+        "distortion_coefficients": [[-0.12, 0.1, 0.001, -0.0004, 0.02, 0.2, 0.01, 0.07]],
+        "serial_number": "abc",
+    }))
+    core = root / "pupil_core"
+    (core / "exports" / "000").mkdir(parents=True)
+    K = [[794.3, 0.0, 633.0], [0.0, 793.5, 397.4], [0.0, 0.0, 1.0]]
+    (core / "world.intrinsics").write_bytes(msgpack.packb({
+        "version": 1,
+        "(1280, 720)": {"camera_matrix": K, "dist_coefs": [[-0.37, 0.16, 0.0001, 0.0001, 0.03]],
+                        "resolution": [1280, 720], "cam_type": "radial"},
+    }, use_bin_type=True))
+    (core / "info.player.json").write_text(
+        json.dumps({"start_time_synced_s": 1000.0, "start_time_system_s": 1.7e9}))
+    rows = ["gaze_timestamp,world_index,confidence,norm_pos_x,norm_pos_y,base_data"]
+    rows += [f"{1002.5 + 0.004 * i:.3f},{i // 8},{0.9 if i % 9 else 0.3},"
+             f"{0.4 + 0.002 * i:.4f},{0.6 - 0.001 * i:.4f},x" for i in range(60)]
+    (core / "exports" / "000" / "gaze_positions.csv").write_text("\n".join(rows) + "\n")
+    (root / "tobii").mkdir()
+    (root / "tobii" / "gazedata.gz").write_bytes(gzip_bytes(_tobii_lines(shared).encode()))
+    (root / "camera.json").write_text(json.dumps({
+        "width": 1280, "height": 720, "fx": 600.0, "fy": 600.0, "cx": 640.0, "cy": 360.0,
+        "distortion": [0.1, 0.0, 0.0, 0.0, 0.0],
+    }))
+    _write_c3d(root / "trial.c3d", ["H1", "H2", "H3", "H4", "H5"], _c3d_points(), 50.0)
+    if shared is not None and (shared / "c3d" / "Vicon.c3d").is_file():
+        shutil.copy(shared / "c3d" / "Vicon.c3d", root / "real_vicon.c3d")
+    shutil.copy(SCENARIOS_DIR / "powdered_drink.yaml", root / "scenario.yaml")
+    text = (ACTIVITIES_DIR / "powdered_drink.yaml").read_text(encoding="utf-8")
+    (root / "activity.yaml").write_text(text, encoding="utf-8")
+    return root
+
+
+def _copy(seeds: Path, name: str, into: Path) -> Path:
+    src = seeds / name
+    dst = into / name
+    if src.is_dir():
+        shutil.copytree(src, dst)
+    else:
+        shutil.copy(src, dst)
+    return dst
+
+
+# ------------------------------------------------------------ the issue's cases, one by one
+
+
+def test_replay_of_a_recording_without_gaze_names_its_gaze_file(seeds, tmp_path, capsys):
+    rec = read_recording(seeds / "rec")
+    empty = GazeSamples(np.zeros(0), np.zeros((0, 2)), np.zeros(0))
+    write_recording(Recording(rec.meta, empty, rec.poses, rec.labels), tmp_path / "mocap_only")
+    out = tmp_path / "replay.html"
+    line = refused(capsys, ["replay", tmp_path / "mocap_only", "--record", out],
+                   [str(tmp_path / "mocap_only" / "gaze.csv")], watch=[out])
+    assert "no gaze samples" in line
+
+
+def test_replay_start_past_the_end_is_refused(seeds, tmp_path, capsys):
+    out = tmp_path / "replay.html"
+    line = refused(capsys, ["replay", seeds / "rec", "--record", out, "--start", "30"],
+                   ["gaze.csv"], watch=[out])
+    assert "nothing to replay from --start 30 s" in line and "runs from 0 s to 1.98" in line
+
+
+@pytest.mark.parametrize("matrix", [[[766.3, 0, 543.6], [0, 766.4]], "K", [["a", 0, 1]] * 3])
+def test_pupil_cloud_scene_camera_with_a_ragged_or_text_matrix(matrix, seeds, tmp_path, capsys):
+    src = _copy(seeds, "pupil_cloud", tmp_path)
+    camera = json.loads((src / "scene_camera.json").read_text())
+    camera["camera_matrix"] = matrix
+    (src / "scene_camera.json").write_text(json.dumps(camera))
+    line = refused(capsys, ["import", "pupil-cloud", src, "--out", tmp_path / "rec"],
+                   [str(src / "scene_camera.json")], watch=[tmp_path / "rec"])
+    assert "key 'camera_matrix'" in line
+
+
+def test_outputs_that_name_a_folder_or_a_file(seeds, tmp_path, capsys):
+    folder = tmp_path / "taken"
+    folder.mkdir()
+    (tmp_path / "file").write_text("x")
+    refused(capsys, ["gaze", seeds / "rec", "--out", folder], [str(folder)], watch=[folder])
+    refused(capsys, ["stats", seeds / "rec", "--out", folder, "--no-real"], [str(folder)],
+            watch=[folder])
+    refused(capsys, ["diagram", "--out", tmp_path / "file"], [str(tmp_path / "file")],
+            watch=[tmp_path / "file"])
+
+
+def test_generate_refuses_zero_processes_and_a_negative_seed(tmp_path, capsys):
+    out = tmp_path / "corpus"
+    refused(capsys, ["generate", "--out", out, "--processes", "0"], ["--processes"], [out])
+    refused(capsys, ["generate", "--out", out, "--seed", "-1"], ["--seed"], [out])
+
+
+def test_an_activity_naming_a_missing_scenario_fails_on_load(seeds, tmp_path, capsys):
+    path = tmp_path / "activity.yaml"
+    path.write_text((seeds / "activity.yaml").read_text().replace(
+        "scenario: powdered_drink", "scenario: no_such_layout"))
+    with pytest.raises(Exception, match="scenario 'no_such_layout' is neither a shipped"):
+        load_activity(path)
+    refused(capsys, ["generate", "--out", tmp_path / "c", "--activities", path], [str(path)],
+            watch=[tmp_path / "c"])
+
+
+def test_a_missing_head_trajectory_names_the_poses_file(seeds, tmp_path, capsys):
+    rec = read_recording(seeds / "rec")
+    poses = {b: p for b, p in rec.poses.items() if b != "head"}
+    write_recording(Recording(rec.meta, rec.gaze, poses, rec.labels), tmp_path / "rec")
+    line = refused(capsys, ["gaze", tmp_path / "rec", "--out", tmp_path / "g.csv"],
+                   [str(tmp_path / "rec" / "poses.csv")], watch=[tmp_path / "g.csv"])
+    assert "no poses for body 'head'" in line
+
+
+# ----------------------------------------------------------- mutated files, reader by reader
+
+
+def _mutated(data, seeds: Path, tmp: Path, kind: str, relative: str, mutate) -> Path:
+    """A copy of seed ``kind`` in ``tmp`` with its file ``relative`` mutated; returns the copy."""
+    copy = _copy(seeds, kind, tmp)
+    path = copy / relative if relative else copy
+    path.write_bytes(mutate(data, path.read_text(encoding="utf-8")))
+    return copy
+
+
+RECORDING_FILES = {
+    "meta.json": json_mutation,
+    "gaze.csv": csv_mutation,
+    "poses.csv": csv_mutation,
+    "labels.csv": csv_mutation,
+}
+
+
+@pytest.mark.parametrize("name", RECORDING_FILES)
+@BATTERY
+@given(data=st.data())
+def test_recording_reader(name, seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        rec = _mutated(data, seeds, Path(tmp), "rec", name, RECORDING_FILES[name])
+        out = Path(tmp) / "g.csv"
+        # A mutated meta.json may make poses.csv or labels.csv wrong: any file may be named.
+        attempt(capsys, lambda: read_recording(rec), ["gaze", rec, "--out", out],
+                [str(rec / f) for f in RECORDING_FILES], watch=[out], name=f"recording@1 {name}")
+
+
+def _import_attempt(capsys, fmt, src, tmp: Path, names, extra=(), reader_name=""):
+    out = tmp / "out"
+    kwargs = {}
+    if "--camera" in extra:
+        kwargs["camera_file"] = Path(extra[extra.index("--camera") + 1])
+    if "--body" in extra:
+        kwargs["bodies"] = {"head": ["H*"]}
+
+    def reader():
+        import_recording(fmt, src, tmp / "probe", **kwargs)
+        shutil.rmtree(tmp / "probe")
+
+    attempt(capsys, reader, ["import", fmt, src, "--out", out, *extra], names, watch=[out],
+            name=reader_name)
+
+
+VENDOR_FILES = {
+    ("pupil-cloud", "gaze.csv"): csv_mutation,
+    ("pupil-cloud", "scene_camera.json"): json_mutation,
+    ("pupil-core", "exports/000/gaze_positions.csv"): csv_mutation,
+    ("pupil-core", "info.player.json"): json_mutation,
+}
+SEED_OF = {"pupil-cloud": "pupil_cloud", "pupil-core": "pupil_core", "tobii-g3": "tobii"}
+
+
+@pytest.mark.parametrize("fmt, name", VENDOR_FILES)
+@BATTERY
+@given(data=st.data())
+def test_importer_text_files(fmt, name, seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        src = _mutated(data, seeds, Path(tmp), SEED_OF[fmt], name, VENDOR_FILES[(fmt, name)])
+        export = src / "exports" / "000" if fmt == "pupil-core" else src
+        _import_attempt(capsys, fmt, export, Path(tmp), [str(src / name)],
+                        reader_name=f"{fmt} {Path(name).name}")
+
+
+@BATTERY
+@given(data=st.data())
+def test_pupil_core_world_intrinsics(seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        src = _copy(seeds, "pupil_core", Path(tmp))
+        path = src / "world.intrinsics"
+        raw = path.read_bytes()
+        if data.draw(st.booleans(), label="byte-level"):
+            raw = raw[: data.draw(st.integers(0, len(raw) - 1), label="cut at")]
+        else:
+            value = tree_mutation(data, msgpack.unpackb(raw, raw=False))
+            try:
+                raw = msgpack.packb(value, use_bin_type=True)
+            except OverflowError:  # msgpack holds 64-bit integers only: not a file to try
+                assume(False)
+        path.write_bytes(raw)
+        _import_attempt(capsys, "pupil-core", src / "exports" / "000", Path(tmp), [str(path)],
+                        reader_name="pupil-core world.intrinsics")
+
+
+@BATTERY
+@given(data=st.data())
+def test_tobii_gazedata(seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        src = _copy(seeds, "tobii", Path(tmp))
+        path = src / "gazedata.gz"
+        text = gzip.decompress(path.read_bytes()).decode("utf-8")
+        op = data.draw(st.sampled_from(("lines", "lines", "cut_gzip", "not_gzip")), label="op")
+        if op == "lines":
+            raw = gzip_bytes(json_lines_mutation(data, text))
+        elif op == "cut_gzip":
+            raw = path.read_bytes()
+            raw = raw[: data.draw(st.integers(0, len(raw) - 1), label="cut at")]
+        else:
+            raw = text.encode("utf-8")
+        path.write_bytes(raw)
+        _import_attempt(capsys, "tobii-g3", src, Path(tmp), [str(path)],
+                        reader_name="tobii-g3 gazedata.gz")
+
+
+@BATTERY
+@given(data=st.data())
+def test_camera_file(seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        camera = _mutated(data, seeds, Path(tmp), "camera.json", "", json_mutation)
+        _import_attempt(capsys, "tobii-g3", seeds / "tobii", Path(tmp), [str(camera)],
+                        extra=("--camera", str(camera)), reader_name="--camera JSON")
+
+
+C3D_FAULTS = st.fixed_dictionaries({
+    # (a rate of 0 cannot be written: ezc3d's writer aborts the process)
+    "rate": st.sampled_from([50.0, -100.0, float("nan"), float("inf"), 1e-300]),
+    "units": st.sampled_from(["mm", "m", "ft", "", "MM"]),
+    "labels": st.sampled_from([("H1", "H2", "H3", "H4", "H5"), ("H1", "H1", "H1", "H1", "H1"),
+                               ("X1", "X2", "X3", "X4", "X5"), ("H1", "H2", "", "", "")]),
+    "frames": st.sampled_from([20, 1, 2]),
+    "missing": st.sampled_from(["none", "all", "one_marker", "four_markers", "inf"]),
+})
+
+
+@BATTERY
+@given(fault=C3D_FAULTS)
+def test_c3d_reader(fault, capsys):
+    with tempfile.TemporaryDirectory() as tmp:
+        points = _c3d_points(fault["frames"])
+        if fault["missing"] == "all":
+            points[:] = np.nan
+        elif fault["missing"] == "one_marker":
+            points[:, 0] = np.nan
+        elif fault["missing"] == "four_markers":
+            points[:, :4] = np.nan
+        elif fault["missing"] == "inf":
+            points[:, 1, 0] = np.inf
+        path = Path(tmp) / "trial.c3d"
+        _write_c3d(path, fault["labels"], points, fault["rate"], fault["units"])
+        _import_attempt(capsys, "c3d", path, Path(tmp), [str(path)], extra=("--body", "head=H*"),
+                        reader_name="c3d")
+
+
+@BATTERY
+@given(data=st.data())
+def test_c3d_truncated(seeds, capsys, data):
+    files = [seeds / "trial.c3d", *sorted(seeds.glob("real_*.c3d"))]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "trial.c3d"
+        raw = data.draw(st.sampled_from(files), label="file").read_bytes()
+        path.write_bytes(raw[: data.draw(st.integers(0, len(raw) - 1), label="cut at")])
+        _import_attempt(capsys, "c3d", path, Path(tmp), [str(path)], extra=("--body", "head=H*"),
+                        reader_name="c3d")
+
+
+@BATTERY
+@given(data=st.data())
+def test_scenario_yaml(seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = _mutated(data, seeds, Path(tmp), "scenario.yaml", "", yaml_mutation)
+        record = Path(tmp) / "view.html"
+        attempt(capsys, lambda: load_scenario(path), ["view", "--scenario", path, "--record",
+                record], [str(path)], watch=[record], name="scenario YAML")
+
+
+@BATTERY
+@given(data=st.data())
+def test_activity_yaml(seeds, capsys, data):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = _mutated(data, seeds, Path(tmp), "activity.yaml", "", yaml_mutation)
+        out = Path(tmp) / "corpus"
+        attempt(capsys, lambda: load_activity(path), ["generate", "--out", out, "--activities",
+                path, "--subjects", "1", "--trials", "1"], [str(path)], watch=[out],
+                name="activity YAML")
