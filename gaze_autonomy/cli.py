@@ -14,6 +14,7 @@ import argparse
 import datetime
 import importlib
 import os
+import re
 import sys
 import tempfile
 import traceback
@@ -37,6 +38,9 @@ class _Parser(argparse.ArgumentParser):
     """argparse whose refusals are one line (exit status 2), like the package's own errors."""
 
     def error(self, message: str):
+        kind = re.search(r"invalid (int|float) value", message)
+        if kind:
+            message += "; must be an integer" if kind[1] == "int" else "; must be a number"
         self.exit(EXIT_REFUSED, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 

@@ -44,7 +44,8 @@ def _make_parent(path: Path, option: str) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise OutputError(
-            f"{option} {path}: cannot create folder {path.parent} ({_reason(e)})"
+            f"{option} {path}: cannot create folder {path.parent} ({_reason(e)}); choose a"
+            " folder you may write in"
         ) from None
 
 
@@ -83,7 +84,10 @@ def _check_ancestor(path: Path, option: str) -> None:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
     except OSError as e:
-        raise OutputError(f"{option} {path}: cannot write in {parent} ({_reason(e)})") from None
+        raise OutputError(
+            f"{option} {path}: cannot write in {parent} ({_reason(e)}); choose a folder you may"
+            " write in"
+        ) from None
     os.close(fd)
     os.unlink(tmp)
 
@@ -97,7 +101,9 @@ def write_bytes_atomic(path: Path, data: bytes, option: str = "output") -> None:
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     except OSError as e:
-        raise OutputError(f"{option} {path}: cannot write ({_reason(e)})") from None
+        raise OutputError(
+            f"{option} {path}: cannot write ({_reason(e)}); choose a folder you may write in"
+        ) from None
     try:
         # mkstemp creates 0600 files; give the output the mode a plain open() would.
         os.fchmod(fd, 0o666 & ~_umask())
@@ -108,7 +114,9 @@ def write_bytes_atomic(path: Path, data: bytes, option: str = "output") -> None:
         os.replace(tmp, path)
     except OSError as e:
         Path(tmp).unlink(missing_ok=True)
-        raise OutputError(f"{option} {path}: cannot write ({_reason(e)})") from None
+        raise OutputError(
+            f"{option} {path}: cannot write ({_reason(e)}); choose a folder you may write in"
+        ) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -132,7 +140,9 @@ def atomic_directory(path: Path, option: str = "output") -> Iterator[Path]:
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     except OSError as e:
-        raise OutputError(f"{option} {path}: cannot write ({_reason(e)})") from None
+        raise OutputError(
+            f"{option} {path}: cannot write ({_reason(e)}); choose a folder you may write in"
+        ) from None
     try:
         # mkdtemp creates a 0700 folder; give it the mode a plain mkdir would.
         os.chmod(tmp, 0o777 & ~_umask())

@@ -24,12 +24,16 @@ import msgpack
 import numpy as np
 import pytest
 from bad_input import (
+    COUNTS,
+    READ_ONLY_DIR,
     attempt,
     csv_mutation,
     gzip_bytes,
     json_lines_mutation,
     json_mutation,
+    read_only_dir,
     refused,
+    replace_with_folder,
     tree_mutation,
     yaml_mutation,
 )
@@ -420,3 +424,143 @@ def test_activity_yaml(seeds, capsys, data):
         attempt(capsys, lambda: load_activity(path), ["generate", "--out", out, "--activities",
                 path, "--subjects", "1", "--trials", "1"], [str(path)], watch=[out],
                 name="activity YAML")
+
+
+# ------------------------------------------------------------- command by command: paths, options
+
+# {rec} a valid recording, {missing} a path that does not exist, {file} an existing file,
+# {folder} an existing folder holding one file, {under_file} a path below a file, {ro} a
+# folder where this process may not create files; names: what the line must name.
+COMMAND_CASES = [
+    ("validate {missing}", ["{missing}"]),
+    ("validate {file}", ["{file}"]),
+    ("validate {folder}", ["{folder}/meta.json"]),
+    ("gaze {missing} --out {new}", ["{missing}"]),
+    ("gaze {file} --out {new}", ["{file}"]),
+    ("gaze {rec} --out {folder}", ["{folder}"]),
+    ("gaze {rec} --out {under_file}", ["{file}"]),
+    ("gaze {rec} --out {ro}/g.csv", ["{ro}"]),
+    ("gaze {rec} --out {new} --min-confidence nan", ["min_confidence"]),
+    ("gaze {rec} --out {new} --min-confidence 2", ["min_confidence"]),
+    ("gaze {rec} --out {new} --max-pose-gap-ms 0", ["max_pose_gap_s"]),
+    ("gaze {rec} --out {new} --max-pose-gap-ms nan", ["max_pose_gap_s"]),
+    ("gaze {rec} --out {new} --cone-deg 90", ["cone_half_angle_deg"]),
+    ("gaze {rec} --out {new} --goas-window 1", ["goas_window"]),
+    ("gaze {rec} --out {new} --goas-window five", ["--goas-window"]),
+    ("replay {missing} --record {new}", ["{missing}"]),
+    ("replay {rec}", ["--meshcat"]),
+    ("replay {rec} --record {folder}", ["{folder}"]),
+    ("replay {rec} --record {under_file}", ["{file}"]),
+    ("replay {rec} --record {ro}/r.html", ["{ro}"]),
+    ("replay {rec} --record {new} --start nan", ["--start"]),
+    ("replay {rec} --record {new} --start -1", ["--start"]),
+    ("replay {rec} --record {new} --start 1 --end 0.5", ["--start"]),
+    ("generate --out {file}", ["{file}"]),
+    ("generate --out {under_file}", ["{file}"]),
+    ("generate --out {ro}/corpus", ["{ro}"]),
+    ("generate --out {new} --subjects 0", ["--subjects"]),
+    ("generate --out {new} --subjects 11", ["--subjects"]),
+    ("generate --out {new} --trials 0", ["--trials"]),
+    ("generate --out {new} --processes -2", ["--processes"]),
+    ("generate --out {new} --activities make_tea", ["make_tea"]),
+    ("generate --out {new} --activities {missing}.yaml", ["{missing}.yaml"]),
+    ("stats {missing} --out {new}.json --no-real", ["{missing}"]),
+    ("stats {file} --out {new}.json --no-real", ["{file}"]),
+    ("stats {folder} --out {new}.json --no-real", ["{folder}"]),
+    ("stats {rec} --out {folder} --no-real", ["{folder}"]),
+    ("stats {rec} --out {under_file} --no-real", ["{file}"]),
+    ("stats {rec} --out {ro}/s.json --no-real", ["{ro}"]),
+    ("stats {rec} --out {new}.png --no-real", ["{new}.png"]),
+    ("import pupil-cloud {missing} --out {new}", ["{missing}"]),
+    ("import pupil-cloud {folder} --out {new}", ["{folder}/gaze.csv"]),
+    ("import pupil-cloud {seeds}/pupil_cloud --out {file}", ["{file}"]),
+    ("import pupil-cloud {seeds}/pupil_cloud --out {under_file}", ["{file}"]),
+    ("import pupil-cloud {seeds}/pupil_cloud --out {ro}/rec", ["{ro}"]),
+    ("import pupil-cloud {seeds}/pupil_cloud --out {new} --resolution 0x0", ["--resolution"]),
+    ("import pupil-cloud {seeds}/pupil_cloud --out {new} --camera {missing}", ["{missing}"]),
+    ("import pupil-cloud {seeds}/pupil_cloud --out {new} --camera {folder}", ["{folder}"]),
+    ("import pupil-core {seeds}/pupil_cloud --out {new}", ["{seeds}/pupil_cloud"]),
+    ("import pupil-core {folder} --out {new}", ["{folder}"]),
+    ("import tobii-g3 {file} --out {new}", ["{file}"]),
+    ("import tobii-g3 {seeds}/tobii --out {new} --resolution 10x10", ["--resolution"]),
+    ("import tobii-g3 {seeds}/tobii --out {new} --body head=H*", ["--body"]),
+    ("import c3d {missing}.c3d --out {new} --body head=H*", ["{missing}.c3d"]),
+    ("import c3d {folder} --out {new} --body head=H*", ["{folder}"]),
+    ("import c3d {file} --out {new} --body head=H*", ["{file}"]),
+    ("import c3d {seeds}/trial.c3d --out {new}", ["--body"]),
+    ("import c3d {seeds}/trial.c3d --out {new} --body head", ["--body"]),
+    ("import c3d {seeds}/trial.c3d --out {new} --body head=Z*", ["{seeds}/trial.c3d"]),
+    ("import c3d {seeds}/trial.c3d --out {new} --body box=H*", ["box"]),
+    ("import c3d {seeds}/trial.c3d --out {new} --body head=H* --time-offset nan",
+     ["--time-offset"]),
+    ("view --scenario make_tea", ["make_tea"]),
+    ("view --scenario {missing}.yaml", ["{missing}.yaml"]),
+    ("view --scenario {folder}", ["{folder}"]),
+    ("view --scenario powdered_drink --record {folder}", ["{folder}"]),
+    ("view --scenario powdered_drink --record {under_file}", ["{file}"]),
+    ("view --scenario powdered_drink --record {ro}/v.html", ["{ro}"]),
+    ("diagram --out {file}", ["{file}"]),
+    ("diagram --out {under_file}", ["{file}"]),
+    ("diagram --out {ro}/d", ["{ro}"]),
+    ("diagram --scenario make_tea --out {new}", ["make_tea"]),
+    ("bench --out {folder}", ["{folder}"]),
+    ("bench --out {under_file}", ["{file}"]),
+    ("bench --out {ro}/b.json", ["{ro}"]),
+    ("bench --only nothing", ["--only"]),
+    ("execute --scenario make_tea", ["make_tea"]),
+    ("execute --scenario {missing}.yaml", ["{missing}.yaml"]),
+]
+
+
+@pytest.mark.parametrize("case, names", COMMAND_CASES, ids=[c for c, _ in COMMAND_CASES])
+def test_command(case, names, seeds, tmp_path, capsys):
+    ro = read_only_dir()
+    if "{ro}" in case and ro is None:
+        pytest.skip(f"{READ_ONLY_DIR} is writable here: no folder to refuse a write")
+    (tmp_path / "file").write_text("not a folder\n")
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "folder" / "other.txt").write_text("x")
+    where = {
+        "rec": seeds / "rec", "seeds": seeds, "missing": tmp_path / "missing",
+        "file": tmp_path / "file", "folder": tmp_path / "folder",
+        "under_file": tmp_path / "file" / "out", "new": tmp_path / "new", "ro": ro,
+    }
+    argv = [arg.format(**where) for arg in case.split(" ")]
+    refused(capsys, argv, [n.format(**where) for n in names],
+            watch=[tmp_path, seeds / "rec"])
+
+
+# (seed, file in it, command on the copy {copy}; {new} an output path)
+FILE_CASES = [
+    ("rec", "meta.json", "validate {copy}"),
+    ("rec", "gaze.csv", "gaze {copy} --out {new}"),
+    ("rec", "poses.csv", "gaze {copy} --out {new}"),
+    ("rec", "labels.csv", "replay {copy} --record {new}"),
+    ("pupil_cloud", "gaze.csv", "import pupil-cloud {copy} --out {new}"),
+    ("pupil_cloud", "scene_camera.json", "import pupil-cloud {copy} --out {new}"),
+    ("pupil_core", "exports/000/gaze_positions.csv", "import pupil-core {copy}/exports/000 --out"
+     " {new}"),
+    ("pupil_core", "world.intrinsics", "import pupil-core {copy}/exports/000 --out {new}"),
+    ("pupil_core", "info.player.json", "import pupil-core {copy}/exports/000 --out {new}"),
+    ("tobii", "gazedata.gz", "import tobii-g3 {copy} --out {new}"),
+]
+
+
+@pytest.mark.parametrize("fault", ["folder", "deleted"])
+@pytest.mark.parametrize("seed, name, case", FILE_CASES, ids=[f"{s}/{n}" for s, n, _ in FILE_CASES])
+def test_a_folder_where_a_file_belongs_or_no_file(seed, name, case, fault, seeds, tmp_path, capsys):
+    copy = _copy(seeds, seed, tmp_path)
+    if fault == "folder":
+        replace_with_folder(copy / name)
+    else:
+        (copy / name).unlink()
+    argv = [a.format(copy=copy, new=tmp_path / "new") for a in case.split(" ")]
+    try:
+        refused(capsys, argv, [str(copy / name), str(copy)], watch=[tmp_path],
+                kind="command", name=f"{argv[0]} (a file {fault})")
+    except AssertionError as e:
+        # Optional files (labels.csv, scene_camera.json, info.player.json) may be absent.
+        if fault == "deleted" and "exit 0" in str(e):
+            COUNTS[("command", f"{argv[0]} (a file {fault})", "accepted")] += 1
+            return
+        raise

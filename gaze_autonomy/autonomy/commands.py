@@ -18,8 +18,9 @@ RECORDING_FPS = 30.0
 
 def scenario_intent(scenario_name: str):
     """(scenario, intent steps): the scenario and its activity's dominant-hand primitives."""
+    from gaze_autonomy.activity_objects import activity_names
     from gaze_autonomy.autonomy.execute import activity_steps
-    from gaze_autonomy.human.activity import activity_names, load_activity
+    from gaze_autonomy.human.activity import load_activity
     from gaze_autonomy.scene.scenario import load_scenario
 
     scenario = load_scenario(scenario_name)

@@ -150,7 +150,9 @@ def recording_folders(corpus_dir: Path) -> list[Path]:
     if (corpus_dir / META_FILE).is_file():
         return [corpus_dir]
     if not corpus_dir.is_dir():
-        raise RecordingError(f"{corpus_dir}: not a folder")
+        raise RecordingError(
+            f"{corpus_dir}: not a folder; must be a corpus folder or one recording@1 folder"
+        )
     folders = sorted(p.parent for p in corpus_dir.rglob(META_FILE))
     if not folders:
         raise RecordingError(f"{corpus_dir}: holds no recording@1 folder (no {META_FILE} found)")

@@ -14,7 +14,9 @@ def _resolution(text: str) -> tuple[int, int]:
     except ValueError:
         size = None
     if not sep or size is None or min(size) < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not WIDTHxHEIGHT, e.g. 1088x1080")
+        raise argparse.ArgumentTypeError(
+            f"{text!r}; must be WIDTHxHEIGHT in pixels > 0, e.g. 1088x1080"
+        )
     return size
 
 

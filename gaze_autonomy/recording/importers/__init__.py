@@ -5,6 +5,7 @@ eye-tracker import writes a new recording (or fills the gaze of a poses-only one
 import merges its poses into the recording already in DIR, or writes a poses-only one.
 """
 
+import math
 from pathlib import Path
 
 from gaze_autonomy.errors import RecordingError, allowed
@@ -61,6 +62,8 @@ def import_recording(
         not out.is_dir() or any(out.iterdir())
     ):
         raise RecordingError(f"{out}: exists and is not a recording folder; choose another --out")
+    if not math.isfinite(time_offset_s):
+        raise RecordingError(f"--time-offset {time_offset_s}; must be a finite number of seconds")
     if fmt == "c3d":
         from gaze_autonomy.recording.importers.c3d import add_mocap, read_c3d_poses
 

@@ -178,7 +178,7 @@ def load_camera_file(path: Path) -> tuple[CameraIntrinsics, PoseXyzQuat | None, 
     """A ``--camera FILE.json`` (meta.json's camera object, head_T_camera optional):
     (camera, head_T_camera or None, where the camera came from, for the report)."""
     path = Path(path)
-    d = read_json_file(path, "the --camera file: meta.json's camera object")
+    d = read_json_file(path, "the --camera file must be a JSON object like meta.json's camera")
     return (*camera_from_json(d, str(path)), f"--camera {path}")
 
 

@@ -163,7 +163,7 @@ def import_pupil_cloud(
     head_T_camera = None
     if camera_file is not None:
         camera, head_T_camera, source = load_camera_file(camera_file)
-    elif (folder / CAMERA_FILE).is_file():
+    elif (folder / CAMERA_FILE).exists():
         camera, source = _scene_camera(folder / CAMERA_FILE, resolution)
     elif resolution not in (None, (PUPIL_INVISIBLE_DEFAULT.width, PUPIL_INVISIBLE_DEFAULT.height)):
         raise RecordingError(

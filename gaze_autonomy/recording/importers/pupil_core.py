@@ -182,9 +182,13 @@ def _is_number(value) -> bool:
 
 
 def _find(folder: Path, name: str) -> Path | None:
+    """``name`` in ``folder`` or the two folders above (a folder of that name is an error)."""
     for candidate in (folder, folder.parent, folder.parent.parent):
-        if (candidate / name).is_file():
-            return candidate / name
+        path = candidate / name
+        if path.is_file():
+            return path
+        if path.exists():
+            raise RecordingError(f"{path}: is a folder; must be Pupil's {name} file")
     return None
 
 
