@@ -161,9 +161,9 @@ def test_a_bad_config_names_the_file_the_key_and_what_is_allowed(tmp_path):
             "joint_velocity_fraction is 1.5; expected in (0, 1]",
         ("head_min_distance_m: 0.10", "head_min_distance_m: -0.1"):
             "head_min_distance_m is -0.1; expected >= 0",
-        ("tracking_error_rad: 0.05", "tracking_error_rad: lots"):
+        ("tracking_error_rad: 0.08", "tracking_error_rad: lots"):
             "tracking_error_rad is 'lots'; expected a number",
-        ("tracking_error_rad: 0.05", "tracking_eror_rad: 0.05"):
+        ("tracking_error_rad: 0.08", "tracking_eror_rad: 0.08"):
             "'tracking_eror_rad' is not a known key; allowed: arm_min_distance_m",
     }
     for (old, new), expected in cases.items():
@@ -288,14 +288,14 @@ def test_a_fast_tool_trips_tool_speed_at_its_measured_speed(home):
 
 def test_tracking_error_trips_beyond_its_threshold(home):
     q_d = home.q_home.copy()
-    q_d[4] += 0.04
+    q_d[4] += 0.07
     home.fix(home.q_home, q_desired=q_d)
     assert sum(home.check(0.0).counts) == 0
     q_d[4] += 0.02
     home.fix(home.q_home, q_desired=q_d)
     state = home.check(0.01)
     assert _kinds(state) == {K.TRACKING_ERROR}
-    assert state.stopped_by.value == pytest.approx(0.06)
+    assert state.stopped_by.value == pytest.approx(0.09)
 
 
 def test_a_nan_input_is_its_own_kind_and_never_silently_ok(home):
@@ -481,6 +481,13 @@ def test_the_head_sphere_follows_a_connected_head_pose(home):
     assert state.stopped_by.value < SafetyConfig().head_min_distance_m
     head.FixValue(home.context, RigidTransform([np.nan, 0.0, 0.0]) @ X_WH0)
     assert K.INVALID_INPUT in home.check().active
+
+
+def test_the_head_keepout_sphere_is_the_head_grown_by_the_clearance(fixed):
+    centre, radius = person_head_sphere(fixed.scenario)
+    p, r = sf.head_keepout_sphere(fixed.scenario, SafetyConfig(head_min_distance_m=0.2), 0.03)
+    np.testing.assert_array_equal(p, centre)
+    assert r == pytest.approx(radius + 0.23)
 
 
 # --- in a running station ----------------------------------------------------------------

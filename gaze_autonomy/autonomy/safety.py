@@ -97,7 +97,7 @@ class SafetyConfig:
     # Every robot geometry (and the held object) keeps this far outside the head sphere.
     head_min_distance_m: float = 0.10
     # Largest allowed |commanded − measured| joint position.
-    tracking_error_rad: float = 0.05
+    tracking_error_rad: float = 0.08
     # Distances to the table and objects are computed up to this bound (the clearance_m
     # output saturates there; at head_min_distance_m + this for the head).
     clearance_query_m: float = 0.05
@@ -134,6 +134,19 @@ def validate_safety_config(config: SafetyConfig, source: str = "<safety config>"
     if config.clearance_query_m <= config.arm_min_distance_m:
         fail("clearance_query_m", f"is {config.clearance_query_m}; expected above "
              f"arm_min_distance_m ({config.arm_min_distance_m})")
+
+
+def head_keepout_sphere(scenario, config: SafetyConfig | None = None,
+                        margin_m: float = 0.0) -> tuple[np.ndarray, float]:
+    """The sphere the robot must stay out of near the person: (p_W centre (3,), radius m).
+
+    The scenario's head sphere grown by ``head_min_distance_m`` (+ ``margin_m``): a planner
+    that keeps every robot geometry and the held object outside it, with a margin for
+    tracking, never trips ``head_clearance``.
+    """
+    config = SafetyConfig() if config is None else config
+    p_W, radius = person_head_sphere(scenario)
+    return p_W, radius + config.head_min_distance_m + margin_m
 
 
 def load_safety_config(path: str | Path | None = None) -> SafetyConfig:

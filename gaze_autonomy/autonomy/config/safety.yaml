@@ -16,8 +16,10 @@ hand_max_penetration_m: 0.003
 # Outside the head sphere: the stopping distance from 250 mm/s at the arm's 0.4 m/s^2 Cartesian
 # deceleration (78 mm) plus one control period (2.5 mm), rounded up.
 head_min_distance_m: 0.10
-# Commanded vs measured joint positions (the station tracks its demo motion within 0.01 rad).
-tracking_error_rad: 0.05
+# Commanded vs measured joint positions. Free motion is tracked within 0.01 rad; twisting a
+# held lid on its container and stirring lag up to 0.054 rad at joint 7 (measured on the
+# executor's scripted activities): 0.08 leaves 1.5x that.
+tracking_error_rad: 0.08
 # Distances to the table and objects are computed up to this bound; the clearance_m output
 # saturates there (the head at head_min_distance_m + this).
 clearance_query_m: 0.05
