@@ -30,6 +30,7 @@ COMMAND_MODULES = (
     "gaze_autonomy.human.commands",  # generate, replay
     "gaze_autonomy.evaluation.commands",  # stats
     "gaze_autonomy.autonomy.commands",  # execute
+    "gaze_autonomy.recognition.commands",  # train, predict
     "gaze_autonomy.bench",  # bench
 )
 

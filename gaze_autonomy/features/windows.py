@@ -110,11 +110,21 @@ def gather_windows(
     w = config.window_steps
     ends = np.asarray(ends, dtype=np.int64)
     rows = ends[:, None] - w + np.arange(w)[None, :]  # (N, w): t_{i-w} … t_{i-1}
-    cols = slots[ends]  # (N, S)
+    return window_from_rows(channels, rows, slots[ends], config)
+
+
+def window_from_rows(
+    channels: np.ndarray, rows: np.ndarray, cols: np.ndarray, config: FeatureConfig
+) -> np.ndarray:
+    """(N, w, F) float32: rows ``rows`` (N, w) of ``channels``, columns ``cols`` (N, S) each.
+
+    The batch path passes a whole recording's channels; the FeatureExtractor its buffer of
+    the last w steps (rows 0 … w-1) and the current slots.
+    """
     chan = np.array([CHANNELS.index(c) for c in config.channels])
     x = channels[rows[:, :, None, None], cols[:, None, :, None], chan[None, None, None, :]]
     # (N, w, S, C) → feature-major (N, w, C, S): all GO one-hots, then LHO, …
-    return np.ascontiguousarray(x.transpose(0, 1, 3, 2)).reshape(len(ends), w, -1)
+    return np.ascontiguousarray(x.transpose(0, 1, 3, 2)).reshape(len(rows), rows.shape[1], -1)
 
 
 def window_valid(valid: np.ndarray, config: FeatureConfig) -> np.ndarray:

@@ -52,9 +52,13 @@ class TrainConfig:
     dense: int = 30
     n_dense: int = 3
     threads: int = 1
+    # Train on every k-th labelled window only (1: all, the paper's protocol). Windows of
+    # neighbouring steps differ by one row of w; k > 1 trades a little data for k× speed.
+    window_stride: int = 1
 
     def validate(self) -> None:
-        for key in ("epochs", "batch_size", "lstm_hidden", "dense", "n_dense", "threads"):
+        for key in ("epochs", "batch_size", "lstm_hidden", "dense", "n_dense", "threads",
+                    "window_stride"):
             value = getattr(self, key)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"train config {key} is {value!r}; expected an integer >= 1")
@@ -158,6 +162,8 @@ def train(
     train_config.validate()
     _check_same_config(windows.config, feature_config, "the windows")
     labelled = windows.subset(windows.y >= 0)
+    if train_config.window_stride > 1:
+        labelled = labelled.subset(np.arange(len(labelled)) % train_config.window_stride == 0)
     if len(labelled) == 0:
         raise RecognitionError("no labelled windows to train on")
     torch.set_num_threads(train_config.threads)
@@ -187,26 +193,34 @@ def train(
     bar = tqdm(total=train_config.epochs * n, desc="train", unit="win", unit_scale=True,
                disable=not progress)
     start = time.perf_counter()
-    for epoch in range(train_config.epochs):
-        model.train()
-        t0 = time.perf_counter()
-        perm = rng.permutation(n)
-        total_loss, correct = 0.0, 0
-        for s in range(0, n, bs):
-            idx = perm[s : s + bs]
-            xb = torch.from_numpy(labelled.x(idx))
-            yb = y_all[idx]
-            logits, loss = model(xb, yb, weight=weight_t)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            opt.step()
-            total_loss += float(loss.detach()) * len(idx)
-            correct += int((logits.argmax(1) == yb).sum())
-            bar.update(len(idx))
-        history["loss"].append(total_loss / n)
-        history["accuracy"].append(correct / n)
-        history["epoch_s"].append(time.perf_counter() - t0)
-        bar.set_postfix(epoch=epoch + 1, loss=f"{total_loss / n:.3f}", acc=f"{correct / n:.3f}")
+    # PyTorch's own LSTM kernels train this small network ~15 % faster than oneDNN's here
+    # (batch 128, one thread); inference keeps oneDNN, ~3× faster for one window.
+    previous_mkldnn = torch.backends.mkldnn.enabled
+    torch.backends.mkldnn.enabled = False
+    try:
+        for epoch in range(train_config.epochs):
+            model.train()
+            t0 = time.perf_counter()
+            perm = rng.permutation(n)
+            total_loss, correct = 0.0, 0
+            for s in range(0, n, bs):
+                idx = perm[s : s + bs]
+                xb = torch.from_numpy(labelled.x(idx))
+                yb = y_all[idx]
+                logits, loss = model(xb, yb, weight=weight_t)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                total_loss += float(loss.detach()) * len(idx)
+                correct += int((logits.argmax(1) == yb).sum())
+                bar.update(len(idx))
+            history["loss"].append(total_loss / n)
+            history["accuracy"].append(correct / n)
+            history["epoch_s"].append(time.perf_counter() - t0)
+            bar.set_postfix(epoch=epoch + 1, loss=f"{total_loss / n:.3f}",
+                            acc=f"{correct / n:.3f}")
+    finally:
+        torch.backends.mkldnn.enabled = previous_mkldnn
     bar.close()
     seconds = time.perf_counter() - start
     trained = TrainedRecogniser(
@@ -420,4 +434,61 @@ def load_run(
         n_windows=int(card["n_windows"]),
         history=card["history"],
         metrics=card["metrics"],
+    )
+
+
+def resolve_activity_specs(spec: str | list[str]) -> list[str]:
+    """Activity specs from 'all' (every shipped activity), a comma list or a list; each a
+    shipped name or a path to an activity YAML file."""
+    from gaze_autonomy.activity_objects import activity_names
+
+    names = [s.strip() for s in spec.split(",")] if isinstance(spec, str) else list(spec)
+    return activity_names() if names == ["all"] else [n for n in names if n]
+
+
+def train_run(
+    data_dir: Path,
+    activities: str | list[str],
+    out_dir: Path,
+    feature_config: FeatureConfig | None = None,
+    train_config: TrainConfig | None = None,
+    subjects: list[str] | None = None,
+    command: str = "",
+    cache_dir: Path | None = None,
+    progress: bool = True,
+) -> TrainedRecogniser:
+    """Loads the trials, trains on all their labelled windows, writes the run folder."""
+    from gaze_autonomy.activity_objects import activity_objects
+    from gaze_autonomy.features.dataset import load_trials, windows
+
+    feature_config = feature_config or FeatureConfig()
+    train_config = train_config or TrainConfig()
+    specs = resolve_activity_specs(activities)
+    trials = load_trials(data_dir, specs, feature_config, subjects=subjects,
+                         cache_dir=cache_dir, progress=progress)
+    ws = windows(trials, feature_config)
+    names = tuple(activity_objects(s).name for s in specs)
+    trained = train(ws, feature_config, train_config, progress=progress, activities=names)
+    extra = {
+        "n_trials": len(trials),
+        "subjects": sorted({t.subject for t in trials}),
+        "hand_sources": sorted({t.hand_source for t in trials}),
+    }
+    trained.metrics |= extra
+    save_run(trained, out_dir, command=command)
+    return trained
+
+
+def summarize_run(trained: TrainedRecogniser, out_dir: Path) -> str:
+    """A one-screen summary of a finished training run."""
+    m = trained.metrics
+    return (
+        f"trained on {trained.n_windows} windows of {', '.join(trained.activities)} "
+        f"({m.get('n_trials', '?')} trials, subjects {','.join(m.get('subjects', []))}) "
+        f"in {m['train_s']:.0f} s ({m['train_windows_per_s']:.0f} windows/s)\n"
+        f"final epoch: loss {trained.history['loss'][-1]:.3f}, pair accuracy "
+        f"{trained.history['accuracy'][-1]:.3f} (dropout on); on a sample of the training "
+        f"windows: pair {m['train_accuracy_pair']:.3f}, verb {m['train_accuracy_verb']:.3f}, "
+        f"target {m['train_accuracy_target']:.3f}\nwrote {out_dir}/ ({WEIGHTS_FILE}, "
+        f"{CARD_FILE}, {LOSS_PLOT_FILE})"
     )
