@@ -26,6 +26,7 @@ def test_models_are_package_data_and_resolve():
     config = _pyproject()["tool"]["setuptools"]
     assert config["package-dir"]["gaze_autonomy._models"] == "models"
     assert "sdf/**/*" in config["package-data"]["gaze_autonomy._models"]
+    assert "recogniser/*" in config["package-data"]["gaze_autonomy._models"]
     assert (models_dir() / "package.xml").is_file()
 
 

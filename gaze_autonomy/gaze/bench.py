@@ -40,7 +40,7 @@ ACTIVITY = "powdered_drink"
 STEP_BLOCKS = 8
 
 
-def _workload(duration_s: float):
+def bench_workload(duration_s: float):
     """(recording, targets) of the benchmark activity."""
     from gaze_autonomy.scene import catalogue
     from gaze_autonomy.scene.scenario import load_scenario, object_poses
@@ -89,7 +89,7 @@ def _step_times_us(recording, targets, config: GazeConfig, n_steps: int) -> np.n
 def run(figures: dict, quick: bool = False) -> None:
     """Adds the step figures (with ``gaze_step_us_p50_best_block``) and ``gaze_batch_s``."""
     config = GazeConfig()
-    recording, targets = _workload(duration_s=60.0)
+    recording, targets = bench_workload(duration_s=60.0)
     n_steps = 600 if quick else len(recording.gaze)
     _step_times_us(recording, targets, config, n_steps)  # warm-up: caches, branch predictors
     blocks = [

@@ -41,15 +41,16 @@ class ActionPrimitiveRecogniser(LeafSystem):
         verb (1), target (1): the filtered verb class and target slot, -1 when invalid.
         verb_name (abstract str): reach, move, set_down, manipulate, or "invalid".
         target_object (abstract str): the filtered target's object name (the support
-            surface's name for its slot) in the current order, or "invalid".
+            surface's name for its slot) in the current ``object_order`` (the extractor's,
+            updated in the same step), or "invalid".
         confidence (1): the smaller of the verb and target marginals at the filtered
             classes; NaN when invalid.
 
     ``threads``: torch's process-wide thread count is set to it (None leaves it alone).
 
     State: discrete ``pair`` (C), ``history`` ((m + 1) · (4 + K) marginals, oldest first),
-    ``verb`` (1), ``target`` (1), ``confidence`` (1); abstract ``target_object`` and
-    ``verb_name`` (str); sampled every ``period_s`` from ``offset_s`` on.
+    ``verb`` (1), ``target`` (1), ``confidence`` (1); sampled every ``period_s`` from
+    ``offset_s`` on.
     """
 
     def __init__(
@@ -85,8 +86,6 @@ class ActionPrimitiveRecogniser(LeafSystem):
         self._verb = self.DeclareDiscreteState(np.array([-1.0]))
         self._target = self.DeclareDiscreteState(np.array([-1.0]))
         self._confidence = self.DeclareDiscreteState(np.array([np.nan]))
-        self._target_object = self.DeclareAbstractState(AbstractValue.Make(INVALID_NAME))
-        self._verb_name = self.DeclareAbstractState(AbstractValue.Make(INVALID_NAME))
         self.DeclareStateOutputPort("pair_probabilities", self._pair)
         self.DeclareVectorOutputPort(
             "verb_probabilities", self._n_verbs, self._calc_verb_probs,
@@ -99,14 +98,22 @@ class ActionPrimitiveRecogniser(LeafSystem):
         self.DeclareStateOutputPort("verb", self._verb)
         self.DeclareStateOutputPort("target", self._target)
         self.DeclareStateOutputPort("confidence", self._confidence)
-        self.DeclareStateOutputPort("verb_name", self._verb_name)
-        self.DeclareStateOutputPort("target_object", self._target_object)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, offset_s, self._sample)
+        self.DeclareAbstractOutputPort(
+            "verb_name", lambda: AbstractValue.Make(INVALID_NAME), self._calc_verb_name,
+            prerequisites_of_calc={self.discrete_state_ticket(self._verb)},
+        )
+        self.DeclareAbstractOutputPort(
+            "target_object", lambda: AbstractValue.Make(INVALID_NAME), self._calc_target_object,
+            prerequisites_of_calc={
+                self.discrete_state_ticket(self._target), self._order.ticket(),
+            },
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, offset_s, self._sample)
 
     def _probabilities(self, window: np.ndarray) -> np.ndarray:
         return self._trained.predict_proba(window.reshape(self._shape))[0]
 
-    def _sample(self, context, state) -> None:
+    def _sample(self, context, discrete_state) -> None:
         window = self._window.Eval(context)
         if np.isfinite(window).all():
             pair = self._probabilities(window).astype(float)
@@ -119,20 +126,23 @@ class ActionPrimitiveRecogniser(LeafSystem):
         _, _, verb, target, confidence = filtered_outputs(
             history[:, : self._n_verbs], history[:, self._n_verbs :], self._m
         )
-        verb, target, confidence = int(verb[-1]), int(target[-1]), float(confidence[-1])
-        if verb >= 0:
-            order = self._order.Eval(context)
-            name = order[-1] if target == self._support_slot else order[target]
-            verb_name = VERB_CLASSES[verb]
-        else:
-            name = verb_name = INVALID_NAME
-        state.get_mutable_discrete_state(self._pair).set_value(pair)
-        state.get_mutable_discrete_state(self._history).set_value(history.ravel())
-        state.get_mutable_discrete_state(self._verb).set_value([float(verb)])
-        state.get_mutable_discrete_state(self._target).set_value([float(target)])
-        state.get_mutable_discrete_state(self._confidence).set_value([confidence])
-        state.get_mutable_abstract_state(self._target_object).set_value(name)
-        state.get_mutable_abstract_state(self._verb_name).set_value(verb_name)
+        discrete_state.set_value(self._pair, pair)
+        discrete_state.set_value(self._history, history.ravel())
+        discrete_state.set_value(self._verb, [float(verb[-1])])
+        discrete_state.set_value(self._target, [float(target[-1])])
+        discrete_state.set_value(self._confidence, [float(confidence[-1])])
+
+    def _calc_verb_name(self, context, output) -> None:
+        verb = int(context.get_discrete_state(self._verb).get_value()[0])
+        output.set_value(VERB_CLASSES[verb] if verb >= 0 else INVALID_NAME)
+
+    def _calc_target_object(self, context, output) -> None:
+        target = int(context.get_discrete_state(self._target).get_value()[0])
+        if target < 0:
+            output.set_value(INVALID_NAME)
+            return
+        order = self._order.Eval(context)
+        output.set_value(order[-1] if target == self._support_slot else order[target])
 
     def _last_marginals(self, context) -> np.ndarray:
         width = self._n_verbs + self._n_targets
