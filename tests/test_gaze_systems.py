@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 import trimesh
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 
 from gaze_autonomy.errors import GazeError
-from gaze_autonomy.gaze.gaze_table import GazeConfig, body_poses_at, compute_gaze_table
+from gaze_autonomy.features.playback import RecordingPlayback
+from gaze_autonomy.gaze.gaze_table import GazeConfig, compute_gaze_table
 from gaze_autonomy.gaze.synthetic import HEAD_T_CAMERA, NEON_LIKE_CAMERA, synthetic_gaze_recording
 from gaze_autonomy.gaze.systems import GazeObjectSensor, GazeRayReconstructor
 from gaze_autonomy.gaze.targets import GazeTargets, SupportPlane, targets_from_recording
@@ -148,53 +149,6 @@ def test_sensor_needs_a_body_per_object():
         GazeObjectSensor(plant, make_targets())
 
 
-class RecordingReplay(LeafSystem):
-    """Test source: a recording's gaze samples and interpolated poses, sample k on
-    [k/60, (k+1)/60), in the ports the gaze systems read."""
-
-    def __init__(self, recording, plant, names):
-        super().__init__()
-        g = recording.gaze
-        self._uv, self._conf = g.uv_px, g.confidence
-        self._n = len(g.t_s)
-        self._head = body_poses_at(recording, "head", g.t_s, 0.05)
-        self._objects = [body_poses_at(recording, name, g.t_s, 0.05) for name in names]
-        self._indices = [int(plant.GetBodyByName(n).index()) for n in names]
-        self._num_bodies = plant.num_bodies()
-        # The batch marks samples invalid where a pose is missing; here gaze_valid carries that.
-        self._ok = self._head[2] & np.all([o[2] for o in self._objects], axis=0)
-        self.DeclareVectorOutputPort(
-            "gaze_pixel", 2, lambda c, o: o.SetFromVector(self._uv[self._k(c)]))
-        self.DeclareVectorOutputPort(
-            "gaze_confidence", 1, lambda c, o: o.SetFromVector([self._conf[self._k(c)]]))
-        self.DeclareVectorOutputPort(
-            "gaze_valid", 1, lambda c, o: o.SetFromVector([float(self._ok[self._k(c)])]))
-        self.DeclareAbstractOutputPort(
-            "head_pose", lambda: AbstractValue.Make(RigidTransform()), self._calc_head)
-        self.DeclareAbstractOutputPort(
-            "body_poses", lambda: plant.get_body_poses_output_port().Allocate(), self._calc_bodies)
-
-    def _k(self, context) -> int:
-        return min(int(math.floor(context.get_time() * 60.0 + 1e-6)), self._n - 1)
-
-    @staticmethod
-    def _pose(p, R, k) -> RigidTransform:
-        if not np.isfinite(p[k]).all():
-            return RigidTransform()
-        return RigidTransform(RotationMatrix(R[k]), p[k])
-
-    def _calc_head(self, context, output):
-        p, R, _ok = self._head
-        output.set_value(self._pose(p, R, self._k(context)))
-
-    def _calc_bodies(self, context, output):
-        k = self._k(context)
-        poses = [RigidTransform() for _ in range(self._num_bodies)]
-        for index, (p, R, _ok) in zip(self._indices, self._objects, strict=True):
-            poses[index] = self._pose(p, R, k)
-        output.set_value(poses)
-
-
 @pytest.mark.parametrize("cone_deg", [0.0, 2.0], ids=["single_ray", "cone"])
 def test_systems_stepped_over_a_recording_reproduce_the_batch(tmp_path, cone_deg):
     box_mesh().export(tmp_path / "box.obj")
@@ -216,7 +170,9 @@ def test_systems_stepped_over_a_recording_reproduce_the_batch(tmp_path, cone_deg
 
     plant = make_plant()
     builder = DiagramBuilder()
-    replay = builder.AddSystem(RecordingReplay(recording, plant, targets.names))
+    no_hands = np.full((len(recording.gaze), 2), -1)
+    replay = builder.AddSystem(
+        RecordingPlayback(recording, plant, targets.names, no_hands, config.max_pose_gap_s))
     rec = builder.AddSystem(
         GazeRayReconstructor(recording.meta.camera, recording.meta.head_T_camera, config))
     sensor = builder.AddSystem(GazeObjectSensor(plant, targets, config))

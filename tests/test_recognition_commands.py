@@ -3,7 +3,7 @@
 import csv
 import json
 
-from gaze_autonomy.cli import main
+from gaze_autonomy.cli import EXIT_REFUSED, main
 
 
 def test_train_then_predict_writes_a_run_and_one_row_per_gaze_sample(tiny_corpus, tmp_path):
@@ -15,7 +15,10 @@ def test_train_then_predict_writes_a_run_and_one_row_per_gaze_sample(tiny_corpus
     card = json.loads((run / "card.json").read_text())
     assert card["feature_config"]["features"] == ["HO", "GOA", "GOAS"]
     assert card["feature_config"]["window_steps"] == 20
-    assert card["command"].startswith("gaze-autonomy ")
+    assert card["command"] == (
+        f"gaze-autonomy train --data {tiny_corpus} --activities powdered_drink "
+        f"--features HO,GOA,GOAS --window 20 --epochs 1 --seed 0 --subjects s01 --out {run}"
+    )
     assert card["metrics"]["subjects"] == ["s01"]
     assert (run / "loss.png").stat().st_size > 1000
     trial = sorted(tiny_corpus.glob("s02_*"))[0]
@@ -39,5 +42,5 @@ def test_predict_without_a_model_says_how_to_get_one(tiny_corpus, tmp_path, caps
     trial = sorted(tiny_corpus.glob("s02_*"))[0]
     code = main(["predict", str(trial), "--model", str(tmp_path / "none"),
                  "--out", str(tmp_path / "p.csv")])
-    assert code == 1
+    assert code == EXIT_REFUSED
     assert "no recogniser at" in capsys.readouterr().err

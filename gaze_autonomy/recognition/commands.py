@@ -1,12 +1,19 @@
 """Subcommands of the recogniser: ``train`` (a run folder) and ``predict`` (over a recording)."""
 
 import shlex
-import sys
 from pathlib import Path
 
 
-def _command_line() -> str:
-    return "gaze-autonomy " + shlex.join(sys.argv[1:])
+def _train_command(args) -> str:
+    """The command line that repeats this run (defaults left out), for the card."""
+    words = ["gaze-autonomy", "train", "--data", args.data, "--activities", args.activities,
+             "--features", args.features, "--window", str(args.window), "--epochs",
+             str(args.epochs), "--seed", str(args.seed)]
+    for flag, value, default in (("--lr", args.lr, 1e-3), ("--threads", args.threads, 1),
+                                 ("--stride", args.stride, 1), ("--subjects", args.subjects, None)):
+        if value != default:
+            words += [flag, str(value)]
+    return shlex.join(words + ["--out", args.out])
 
 
 def _cmd_train(args) -> int:
@@ -20,7 +27,7 @@ def _cmd_train(args) -> int:
     subjects = args.subjects.split(",") if args.subjects else None
     trained = train_run(
         Path(args.data), args.activities, Path(args.out), feature_config, train_config,
-        subjects=subjects, command=_command_line(),
+        subjects=subjects, command=_train_command(args),
         cache_dir=Path(args.cache) if args.cache else None,
     )
     print(summarize_run(trained, Path(args.out)))

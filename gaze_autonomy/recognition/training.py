@@ -91,7 +91,8 @@ class TrainedRecogniser:
 
         X = np.asarray(X, dtype=np.float32)
         _check_windows(X, self.feature_config)
-        self.model.eval()
+        if self.model.training:  # eval() walks every submodule: not on each online step
+            self.model.eval()
         out = []
         with torch.inference_mode():
             for s in range(0, len(X), batch):
