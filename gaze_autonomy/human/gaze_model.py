@@ -27,12 +27,14 @@ calibration depth, the subject's calibration bias (1–1.5°), headset slippage 
 walk) and precision noise (0.1° RMS sample to sample), projected through the scene camera.
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from gaze_autonomy.human.hands import HandPlan, Look, PlannedPrimitive, nearest_looks
 from gaze_autonomy.human.subjects import SubjectParams
+from gaze_autonomy.human.workspace import Workspace
 
 # Main sequence (FACTS.md): saccade duration = a + b · amplitude.
 SACCADE_BASE_S = 0.021
@@ -149,8 +151,17 @@ def _pick(looks: list[Look], rng: np.random.Generator, avoid: str = "") -> Look:
 def _table_look_near(plan: HandPlan, body: str, t_s: float, rng: np.random.Generator) -> Look:
     """A point on the table beside an object (or anywhere in the work area)."""
     ws = plan.workspace
+    p = plan.body_pose(body, np.array([t_s]))[0][0] if body in ws.objects else None
+    return table_look_near(ws, body, p, rng)
+
+
+def table_look_near(
+    ws: Workspace, body: str, p_W_body: np.ndarray | None, rng: np.random.Generator
+) -> Look:
+    """A point on the table beside object ``body`` (at ``p_W_body``), or anywhere in the work
+    area when ``body`` is not one of the workspace's objects."""
     if body in ws.objects:
-        p = plan.body_pose(body, np.array([t_s]))[0][0]
+        p = p_W_body
         r = ws.footprint_m[body] + rng.uniform(0.01, 0.08)
         a = rng.uniform(0.0, 2.0 * np.pi)
         xy = p[:2] + r * np.array([np.cos(a), np.sin(a)])
@@ -226,6 +237,90 @@ def _other_hand_looks(plan: HandPlan, i: int, t_s: float) -> list[Look] | None:
     return None
 
 
+def fixation_duration(subject: SubjectParams, rng: np.random.Generator) -> float:
+    """One fixation's planned duration (s): the subject's log-normal, within bounds."""
+    return float(
+        np.clip(
+            subject.fixation_median_s * np.exp(rng.normal(0.0, subject.fixation_log_sd)),
+            *FIXATION_BOUNDS_S,
+        )
+    )
+
+
+def scattered_point(look: Look, rng: np.random.Generator) -> np.ndarray:
+    """The point a fixation lands on for ``look``: its region with a small scatter (none on
+    the table, whose looks are already spread)."""
+    scatter = rng.normal(0.0, REGION_SCATTER_M, 3) if look.body != "table" else np.zeros(3)
+    return look.p_local + scatter
+
+
+def free_fixation(
+    rng: np.random.Generator,
+    ahead: list[Look] | None,
+    fallback: list[Look],
+    last: Look | None,
+    table: Callable[[str], Look],
+) -> tuple[Look, str]:
+    """A fixation in time no primitive owns: a look-ahead to the next target's looks
+    (``ahead``; ``fallback`` when there is none and nothing was fixated yet), a table look
+    beside the last fixated body (``table(body)``), or staying on the last look."""
+    r = rng.random()
+    if (r < FREE_LOOKAHEAD and ahead is not None) or last is None:
+        return _pick(ahead if ahead is not None else fallback, rng), "lookahead"
+    if r < FREE_LOOKAHEAD + FREE_TABLE:
+        return table(last.body), "table"
+    return last, "free"
+
+
+def task_fixation(
+    rng: np.random.Generator,
+    subject: SubjectParams,
+    own: list[Look],
+    first: bool,
+    glance: bool,
+    t_in_act_s: float,
+    last: Look | None,
+    d_s: float,
+    table: Callable[[], Look],
+    ahead: Callable[[], list[Look] | None],
+    back: Callable[[], list[Look] | None],
+    other: Callable[[], list[Look] | None],
+) -> tuple[Look, str, float]:
+    """A fixation in a primitive's span: ``(look, kind, duration)``.
+
+    The span's first fixation (and a glance) goes to the primitive's own looks; later ones
+    are, with the subject's chances in this order, a table look beside the target
+    (``table()``), a look-ahead (``ahead()``), a look back (``back()``), a look at the other
+    hand's object (``other()``), else another of its own looks (avoiding the last region).
+    The callables are asked only when their chance comes up (they may draw from ``rng``);
+    one returning None falls through to the own looks. ``t_in_act_s`` is the time since the
+    primitive started (after SETTLED_AFTER_S the eyes wander more); ``d_s`` the planned
+    duration, shortened for look-aheads and look-backs.
+    """
+    r = rng.random()
+    if t_in_act_s > SETTLED_AFTER_S:
+        r /= WANDER_FACTOR
+    avoid = f"{last.body}/{last.region}" if last is not None else ""
+    # Cumulative chances of the looks away from the primitive's own places.
+    p_table = subject.table_look_probability
+    p_ahead = p_table + subject.lookahead_probability
+    p_back = p_ahead + subject.lookback_probability
+    p_other = p_back + subject.other_hand_look_probability
+    if first or glance:
+        return _pick(own, rng), "glance" if glance else "task", d_s
+    if r < p_table:
+        return table(), "table", d_s
+    if r < p_ahead and (looks := ahead()):
+        d_s = min(d_s, LOOKAHEAD_MEDIAN_S * float(np.exp(rng.normal(0.0, 0.3))))
+        return _pick(looks, rng), "lookahead", d_s
+    if p_ahead <= r < p_back and (looks := back()):
+        d_s = min(d_s, LOOKAHEAD_MEDIAN_S * float(np.exp(rng.normal(0.0, 0.3))))
+        return _pick(looks, rng), "lookback", d_s
+    if p_back <= r < p_other and (looks := other()):
+        return _pick(looks, rng), "other_hand", d_s
+    return _pick(own, rng, avoid), "task", d_s
+
+
 def plan_fixations(
     plan: HandPlan, subject: SubjectParams, rng: np.random.Generator
 ) -> FixationPlan:
@@ -237,21 +332,12 @@ def plan_fixations(
 
     def add(t, look, k, i):
         nonlocal last
-        scatter = rng.normal(0.0, REGION_SCATTER_M, 3) if look.body != "table" else np.zeros(3)
         t_on.append(t)
         body.append(look.body)
-        p_local.append(look.p_local + scatter)
+        p_local.append(scattered_point(look, rng))
         kind.append(k)
         owner.append(i)
         last = look
-
-    def duration():
-        return float(
-            np.clip(
-                subject.fixation_median_s * np.exp(rng.normal(0.0, subject.fixation_log_sd)),
-                *FIXATION_BOUNDS_S,
-            )
-        )
 
     def upcoming(t, skip):
         later = [p for p in prims if p.label.t_start_s > t]
@@ -261,44 +347,36 @@ def plan_fixations(
         t = t0
         first = True
         while t < t1 - MIN_FIXATION_S or (first and t < t1):
-            d = duration()
+            d = fixation_duration(subject, rng)
             if t + d > t1 - MIN_FIXATION_S:
                 d = t1 - t
             if k == "free":
-                r = rng.random()
                 nxt = upcoming(t, 0)
-                if (r < FREE_LOOKAHEAD and nxt is not None) or last is None:
-                    target = nxt if nxt is not None else prims[0]
-                    add(t, _pick(target.looks, rng), "lookahead", -1)
-                elif r < FREE_LOOKAHEAD + FREE_TABLE:
-                    add(t, _table_look_near(plan, last.body, t, rng), "table", -1)
-                else:
-                    add(t, last, "free", -1)
+                look, fk = free_fixation(
+                    rng,
+                    nxt.looks if nxt is not None else None,
+                    prims[0].looks,
+                    last,
+                    lambda body_name, t=t: _table_look_near(plan, body_name, t, rng),
+                )
+                add(t, look, fk, -1)
             else:
                 prim = prims[i]
-                r = rng.random()
-                if t - prim.label.t_start_s > SETTLED_AFTER_S:
-                    r /= WANDER_FACTOR
-                avoid = f"{last.body}/{last.region}" if last is not None else ""
-                # Cumulative chances of the looks away from the primitive's own places.
-                p_table = subject.table_look_probability
-                p_ahead = p_table + subject.lookahead_probability
-                p_back = p_ahead + subject.lookback_probability
-                p_other = p_back + subject.other_hand_look_probability
-                if first or k == "glance":
-                    add(t, _pick(prim.looks, rng), "task" if k == "task" else "glance", i)
-                elif r < p_table:
-                    add(t, _table_look_near(plan, prim.label.target, t, rng), "table", i)
-                elif r < p_ahead and (looks := _lookahead_looks(prims, i, t, rng)):
-                    d = min(d, LOOKAHEAD_MEDIAN_S * float(np.exp(rng.normal(0.0, 0.3))))
-                    add(t, _pick(looks, rng), "lookahead", i)
-                elif p_ahead <= r < p_back and (looks := _lookback_looks(prims, i, t)):
-                    d = min(d, LOOKAHEAD_MEDIAN_S * float(np.exp(rng.normal(0.0, 0.3))))
-                    add(t, _pick(looks, rng), "lookback", i)
-                elif p_back <= r < p_other and (looks := _other_hand_looks(plan, i, t)):
-                    add(t, _pick(looks, rng), "other_hand", i)
-                else:
-                    add(t, _pick(prim.looks, rng, avoid), "task", i)
+                look, fk, d = task_fixation(
+                    rng,
+                    subject,
+                    prim.looks,
+                    first,
+                    k == "glance",
+                    t - prim.label.t_start_s,
+                    last,
+                    d,
+                    table=lambda t=t, prim=prim: _table_look_near(plan, prim.label.target, t, rng),
+                    ahead=lambda t=t, i=i: _lookahead_looks(prims, i, t, rng),
+                    back=lambda t=t, i=i: _lookback_looks(prims, i, t),
+                    other=lambda t=t, i=i: _other_hand_looks(plan, i, t),
+                )
+                add(t, look, fk, i)
             first = False
             t += d
     n = len(t_on)

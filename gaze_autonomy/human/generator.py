@@ -47,6 +47,7 @@ from gaze_autonomy.human.tracker import (
     HEAD_T_CAMERA,
     TrackerErrors,
     make_tracker_errors,
+    tracker_report,
 )
 from gaze_autonomy.human.workspace import Workspace, make_workspace
 from gaze_autonomy.recording.types import (
@@ -190,24 +191,20 @@ class TrialPlan:
 
     def sample(self, t_s, object_poses: dict | None = None) -> OperatorSample:
         """The tracker's report (pixels, confidence) and the head pose at times ``t_s``."""
-        from gaze_autonomy.gaze.camera import project_points, world_points_to_camera
-
         truth = self.true_gaze(t_s, object_poses)
         k = self._grid_index(truth.t_s)
-        # The tracker maps the eye's direction to the camera as calibrated at one depth.
-        Q = truth.eye_W + self.subject.calibration_depth_m * truth.dir_W
-        p_C = world_points_to_camera(Q, truth.p_WH, truth.q_WH, self.head_T_camera)
-        ahead = p_C[:, 2] > 0
-        z = np.where(ahead, p_C[:, 2], 1.0)
-        err = np.deg2rad(self.tracker.error_deg[k])
-        ax = np.arctan(p_C[:, 0] / z) + err[:, 0]
-        ay = np.arctan(p_C[:, 1] / z) + err[:, 1]
-        uv = project_points(np.stack([np.tan(ax), np.tan(ay), np.ones_like(ax)], 1), self.camera)
-        lost = (
-            ~self.tracker.valid[k] | ~ahead | (np.abs(ax) >= np.pi / 2) | (np.abs(ay) >= np.pi / 2)
+        uv, conf = tracker_report(
+            truth.eye_W,
+            truth.dir_W,
+            truth.p_WH,
+            truth.q_WH,
+            self.tracker.error_deg[k],
+            self.tracker.valid[k],
+            self.tracker.confidence[k],
+            self.subject.calibration_depth_m,
+            self.camera,
+            self.head_T_camera,
         )
-        uv[lost] = np.nan
-        conf = np.where(lost, 0.0, self.tracker.confidence[k])
         return OperatorSample(truth.t_s, uv, conf, truth.p_WH, truth.q_WH)
 
     def ideal_pixels(self, truth: GazeTruth) -> np.ndarray:

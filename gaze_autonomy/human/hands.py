@@ -290,7 +290,7 @@ class _Planner:
         grasp_frame = ""
         if verb == "reach":
             X_WT = self.pose_at(prim.target, t_s)
-            frame = prim.frame or self._nearest_grasp(prim.target, X_WT, p_h)
+            frame = prim.frame or nearest_grasp_frame(prim.target, X_WT, p_h)
             X_OG = frame_pose(_spec(prim.target).frames[frame])
             goal = mul(X_WT, X_OG)
             D = float(np.linalg.norm(goal[0] - p_h))
@@ -329,14 +329,6 @@ class _Planner:
         self.primitives.append(PlannedPrimitive(label, role, looks, grasp_frame))
         return t_end
 
-    def _nearest_grasp(self, name: str, X_WO: Pose, p_hand: np.ndarray) -> str:
-        """The object's grasp frame nearest the hand."""
-        frames = grasp_frames(name)
-        d = [
-            np.linalg.norm(mul(X_WO, frame_pose(_spec(name).frames[f]))[0] - p_hand) for f in frames
-        ]
-        return frames[int(np.argmin(d))]
-
     def _nozzle_yaw(self, held: str, t_s: float) -> float:
         for name, track in self.objects.items():
             a = track.parent_at(t_s)
@@ -353,43 +345,13 @@ class _Planner:
         t_target = max(t_s, not_before_s or t_s)
         if target != "table":
             X_tgt = self.pose_at(target, t_target)
-        if (
-            next_prim is not None
-            and next_prim.verb == "manipulate"
-            and next_prim.target == target
-            and target != "table"
-        ):
-            goal = start_pose(
-                next_prim.subverb,
-                held,
-                target,
-                X_held,
-                X_tgt,
-                p_hand,
-                self.ws,
-                self._nozzle_yaw(held, t_s),
-            )
-            p_work = _working_point(next_prim.subverb, held, goal)
-            looks = _with_held(
-                nearest_looks(target, mul(inv(X_tgt), (p_work, IDENTITY_Q))[0]),
-                held,
-                _working_local(next_prim.subverb, held),
-                "move",
-            )
-        elif target == "table":
+        if target == "table":
             xy = self._spot(held, t_s, prefer_current=False)
             goal = raised((np.array([*xy, self.ws.table_z_m]), upright(X_held)[1]), HOVER_M)
             looks = _table_looks(xy, self.ws)
         else:
-            toward = horizontal(X_tgt[0] - X_held[0])
-            gap = self.ws.footprint_m[target] + self.ws.footprint_m[held] + 0.02
-            p = np.array([*(X_tgt[0][:2] - gap * toward[:2]), self.ws.table_z_m + 0.03])
-            goal = (p, upright(X_held)[1])
-            looks = _with_held(
-                nearest_looks(target, mul(inv(X_tgt), (p, IDENTITY_Q))[0]),
-                held,
-                np.zeros(3),
-                "move",
+            goal, looks = carry_goal_and_looks(
+                held, target, next_prim, X_held, X_tgt, p_hand, self.ws, self._nozzle_yaw(held, t_s)
             )
         D = float(np.linalg.norm(goal[0] - X_held[0]))
         T = self._duration("move", D, prim)
@@ -455,21 +417,7 @@ class _Planner:
         t_end = t_s + T
         X_end = mul(segment.end_pose(), inv(X_OG))
         X_mid = self.pose_at(hand, t_s + 0.5 * T)
-        p_work = _working_point(prim.subverb, held, mul(X_mid, inv(X_OG)))
-        # A spoon working inside a container shows only its handle above the rim: the eyes
-        # look at that, or into the container (its contents), never at the hidden bowl.
-        inside = prim.subverb in ("stir", "scoop")
-        looks = _with_held(
-            nearest_looks(
-                target,
-                mul(inv(X_tgt), (p_work, IDENTITY_Q))[0],
-                contents=prim.subverb in CONTENTS_SUBVERBS,
-            ),
-            held,
-            X_OG[0] if inside else _working_local(prim.subverb, held),
-            prim.subverb,
-            hidden=_inside_regions(held, mul(X_mid, inv(X_OG)), target, X_tgt) if inside else (),
-        )
+        looks = manipulation_looks(prim.subverb, held, target, mul(X_mid, inv(X_OG)), X_tgt, X_OG)
         if releases:
             self.objects[held].attach(t_end, target, mul(inv(X_tgt), X_end))
             self.held[hand], self.grasp[hand] = "", None
@@ -484,7 +432,7 @@ class _Planner:
         return t_end
 
 
-def _working_local(subverb: str, held: str) -> np.ndarray:
+def working_point_local(subverb: str, held: str) -> np.ndarray:
     """The held object's working point (its frame) for ``subverb``."""
     if subverb in ("stir", "scoop", "drop"):
         return tool_point(held)
@@ -495,7 +443,77 @@ def _working_local(subverb: str, held: str) -> np.ndarray:
 
 def _working_point(subverb: str, held: str, X_W_held: Pose) -> np.ndarray:
     """The held object's working point in the world when it is at ``X_W_held``."""
-    return mul(X_W_held, (_working_local(subverb, held), IDENTITY_Q))[0]
+    return mul(X_W_held, (working_point_local(subverb, held), IDENTITY_Q))[0]
+
+
+def nearest_grasp_frame(name: str, X_WO: Pose, p_hand: np.ndarray) -> str:
+    """The grasp frame of object ``name`` (at ``X_WO``) nearest the hand at ``p_hand``."""
+    frames = grasp_frames(name)
+    d = [np.linalg.norm(mul(X_WO, frame_pose(_spec(name).frames[f]))[0] - p_hand) for f in frames]
+    return frames[int(np.argmin(d))]
+
+
+def carry_goal_and_looks(
+    held: str,
+    target: str,
+    next_prim: Primitive | None,
+    X_held: Pose,
+    X_tgt: Pose,
+    p_hand: np.ndarray,
+    ws: Workspace,
+    nozzle_yaw_rad: float,
+) -> tuple[Pose, list[Look]]:
+    """Where a move carries ``held`` toward object ``target``, and the looks that guide it.
+
+    Before a manipulation of the target the goal is where it starts (the spoon's bowl over
+    the mug, the pitcher beside it...), else next to the target; the looks share the
+    target's places nearest the goal and the held object's working part (HELD_LOOK_SHARE).
+    """
+    if next_prim is not None and next_prim.verb == "manipulate" and next_prim.target == target:
+        goal = start_pose(
+            next_prim.subverb, held, target, X_held, X_tgt, p_hand, ws, nozzle_yaw_rad
+        )
+        p_work = _working_point(next_prim.subverb, held, goal)
+        looks = _with_held(
+            nearest_looks(target, mul(inv(X_tgt), (p_work, IDENTITY_Q))[0]),
+            held,
+            working_point_local(next_prim.subverb, held),
+            "move",
+        )
+        return goal, looks
+    toward = horizontal(X_tgt[0] - X_held[0])
+    gap = ws.footprint_m[target] + ws.footprint_m[held] + 0.02
+    p = np.array([*(X_tgt[0][:2] - gap * toward[:2]), ws.table_z_m + 0.03])
+    goal = (p, upright(X_held)[1])
+    looks = _with_held(
+        nearest_looks(target, mul(inv(X_tgt), (p, IDENTITY_Q))[0]), held, np.zeros(3), "move"
+    )
+    return goal, looks
+
+
+def manipulation_looks(
+    subverb: str, held: str, target: str, X_W_held: Pose, X_tgt: Pose, X_OG: Pose
+) -> list[Look]:
+    """The looks of manipulating ``target`` with ``held`` (at ``X_W_held``, gripped at X_OG).
+
+    The target's places nearest the held object's working point (a container's contents
+    first where it is checked) and the held object's own; a spoon working inside a
+    container shows only its handle above the rim: the eyes look at that, or into the
+    container, never at the hidden bowl.
+    """
+    p_work = _working_point(subverb, held, X_W_held)
+    inside = subverb in ("stir", "scoop")
+    return _with_held(
+        nearest_looks(
+            target,
+            mul(inv(X_tgt), (p_work, IDENTITY_Q))[0],
+            contents=subverb in CONTENTS_SUBVERBS,
+        ),
+        held,
+        X_OG[0] if inside else working_point_local(subverb, held),
+        subverb,
+        hidden=_inside_regions(held, X_W_held, target, X_tgt) if inside else (),
+    )
 
 
 def _with_held(

@@ -85,40 +85,64 @@ def plan_head(
     ``eye_H`` is the tracked eye in the head frame; the gaze angles are taken from the
     nominal eye position (the head's own motion changes them by a fraction of a degree).
     """
-    p0 = np.asarray(X_WH0[0], dtype=float) + np.asarray(subject.head_offset_m)
-    q0 = np.asarray(X_WH0[1], dtype=float)
-    rpy0 = _rpy_of(q0)
-    eye_W = p0 + quat_rotate(q0, eye_H)
+    p0, rpy0 = nominal_head(X_WH0, subject)
+    eye_W = p0 + quat_rotate(np.asarray(X_WH0[1], dtype=float), eye_H)
     angles = gaze_angles(np.asarray(targets_W) - eye_W)  # (K, 2)
     nominal = np.array([rpy0[2], rpy0[1]])
-    threshold = np.deg2rad(subject.head_threshold_deg)
-    gain = np.array([subject.head_gain, subject.head_gain * PITCH_GAIN_RATIO])
     head = np.zeros(2)  # head (yaw, pitch) offset from nominal, as commanded so far
     deltas = np.zeros((len(angles), 2))
     for k, g in enumerate(angles - nominal):
-        g = np.array([np.angle(np.exp(1j * g[0])), g[1]])
-        excess = g - head
-        size = float(np.linalg.norm(excess))
-        if size > threshold:
-            deltas[k] = gain * (size - threshold) * excess / size
-            head = head + deltas[k]
+        deltas[k] = head_turn_rad(g, head, subject)
+        head = head + deltas[k]
     size_deg = np.rad2deg(np.linalg.norm(deltas, axis=1))
-    F = len(SWAY_FREQUENCIES_HZ) + len(BREATHING_HZ)
-    hz = np.array([*SWAY_FREQUENCIES_HZ, *BREATHING_HZ]) * rng.uniform(0.85, 1.15, F)
-    amp_m = np.abs(rng.normal(1.0, 0.3, (3, F))) * subject.sway_m / np.sqrt(F)
-    amp_rad = np.abs(rng.normal(1.0, 0.3, (3, F))) * np.deg2rad(subject.sway_deg) / np.sqrt(F)
     return HeadPlan(
         p_W0=p0,
         rpy0_rad=rpy0,
         t_turn_s=np.asarray(t_saccade_s, dtype=float) + HEAD_ONSET_DELAY_S,
         d_yaw_rad=deltas[:, 0],
         d_pitch_rad=deltas[:, 1],
-        turn_s=HEAD_TURN_BASE_S + HEAD_TURN_PER_DEG_S * size_deg,
+        turn_s=head_turn_duration_s(size_deg),
+        **draw_sway(subject, rng),
+    )
+
+
+def head_turn_rad(gaze_rad: np.ndarray, head_rad: np.ndarray, subject: SubjectParams):
+    """The head's share (yaw, pitch) of a gaze shift to ``gaze_rad`` (yaw, pitch-down about
+    the nominal head pose) with the head already turned by ``head_rad``: zero within the
+    subject's threshold, ``head_gain`` of the excess beyond it (pitch: PITCH_GAIN_RATIO less)."""
+    threshold = np.deg2rad(subject.head_threshold_deg)
+    gain = np.array([subject.head_gain, subject.head_gain * PITCH_GAIN_RATIO])
+    g = np.array([np.angle(np.exp(1j * gaze_rad[0])), gaze_rad[1]])
+    excess = g - head_rad
+    size = float(np.linalg.norm(excess))
+    if size > threshold:
+        return gain * (size - threshold) * excess / size
+    return np.zeros(2)
+
+
+def head_turn_duration_s(size_deg):
+    """Duration (s) of head turns of ``size_deg`` degrees (minimum-jerk, slower when larger)."""
+    return HEAD_TURN_BASE_S + HEAD_TURN_PER_DEG_S * np.asarray(size_deg)
+
+
+def draw_sway(subject: SubjectParams, rng: np.random.Generator) -> dict:
+    """The subject's postural sway: HeadPlan's ``sway_*`` fields, drawn from ``rng``."""
+    F = len(SWAY_FREQUENCIES_HZ) + len(BREATHING_HZ)
+    hz = np.array([*SWAY_FREQUENCIES_HZ, *BREATHING_HZ]) * rng.uniform(0.85, 1.15, F)
+    amp_m = np.abs(rng.normal(1.0, 0.3, (3, F))) * subject.sway_m / np.sqrt(F)
+    amp_rad = np.abs(rng.normal(1.0, 0.3, (3, F))) * np.deg2rad(subject.sway_deg) / np.sqrt(F)
+    return dict(
         sway_m=amp_m,
         sway_rad=amp_rad,
         sway_hz=hz,
         sway_phase=rng.uniform(0.0, 2.0 * np.pi, (6, F)),
     )
+
+
+def nominal_head(X_WH0: Pose, subject: SubjectParams) -> tuple[np.ndarray, np.ndarray]:
+    """The seated head's nominal position (with the subject's offset) and roll-pitch-yaw."""
+    p0 = np.asarray(X_WH0[0], dtype=float) + np.asarray(subject.head_offset_m)
+    return p0, _rpy_of(np.asarray(X_WH0[1], dtype=float))
 
 
 def _rpy_of(q: np.ndarray) -> np.ndarray:

@@ -11,8 +11,11 @@ import numpy as np
 
 from gaze_autonomy.errors import ConfigError
 
-# Distinguishes the subject-parameter stream from the per-trial streams (generator.py).
+# Distinguishes the subject-parameter stream from the per-trial streams (generator.py,
+# TRIAL_STREAM = 2) and from the closed-loop operators' subjects and runs (3 and 4).
 SUBJECT_STREAM = 1
+OPERATOR_STREAM = 3
+OPERATOR_RUN_STREAM = 4
 # The paper's ten subjects: two pure right-handers, six mixed right-handers, two neutral
 # (Edinburgh Handedness Inventory).
 HANDEDNESS_MIX = ("pure_right",) * 2 + ("mixed_right",) * 6 + ("neutral",) * 2
@@ -93,14 +96,33 @@ def make_subject(seed: int, index: int) -> SubjectParams:
     if not 0 <= index < len(HANDEDNESS_MIX):
         raise ConfigError(f"subject index {index} is outside 0..{len(HANDEDNESS_MIX) - 1}")
     rng = np.random.default_rng(np.random.SeedSequence((seed, SUBJECT_STREAM, index)))
-    handedness = HANDEDNESS_MIX[index]
+    return _draw_subject(rng, subject_name(index), HANDEDNESS_MIX[index])
+
+
+def make_operator_subject(seed: int, index: int) -> SubjectParams:
+    """Closed-loop operator ``index`` (0-based) of the operator family drawn with ``seed``.
+
+    Operators are people the corpus never saw: their parameters come from
+    ``SeedSequence((seed, OPERATOR_STREAM, index))``, whose second entropy word no corpus
+    stream uses (subjects: SUBJECT_STREAM; trials: generator.TRIAL_STREAM), so for every pair
+    of seeds an operator and a corpus subject draw from different seed sequences. Same
+    population model, same handedness mix (cycled), named ``op01``, ``op02``...
+    """
+    if index < 0:
+        raise ConfigError(f"operator index {index} is negative; allowed: 0 or more")
+    rng = np.random.default_rng(np.random.SeedSequence((seed, OPERATOR_STREAM, index)))
+    return _draw_subject(rng, f"op{index + 1:02d}", HANDEDNESS_MIX[index % len(HANDEDNESS_MIX)])
+
+
+def _draw_subject(rng: np.random.Generator, name: str, handedness: str) -> SubjectParams:
+    """One person's parameters drawn from ``rng`` (the population model of the README)."""
     # Neutral subjects have no clear preference: the hand they label as dominant is a coin.
     dominant = "right" if handedness != "neutral" or rng.random() < 0.5 else "left"
     bias_dir = rng.uniform(0.0, 2.0 * np.pi)
     bias_mag = rng.uniform(1.0, 1.5)
     u = rng.uniform
     return SubjectParams(
-        subject=subject_name(index),
+        subject=name,
         handedness=handedness,
         dominant_hand=dominant,
         role_swap_probability=ROLE_SWAP_PROBABILITY[handedness],

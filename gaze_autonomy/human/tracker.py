@@ -126,3 +126,37 @@ def make_tracker_errors(
     event = np.full(n, "", dtype=object)
     event[edge], event[glitch], event[dropout], event[blink] = "edge", "glitch", "dropout", "blink"
     return TrackerErrors(error, ~lost, confidence, event, dropouts)
+
+
+def tracker_report(
+    eye_W: np.ndarray,
+    dir_W: np.ndarray,
+    p_WH: np.ndarray,
+    q_WH: np.ndarray,
+    error_deg: np.ndarray,
+    valid: np.ndarray,
+    confidence: np.ndarray,
+    calibration_depth_m: float,
+    camera: CameraIntrinsics,
+    head_T_camera: PoseXyzQuat,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the tracker reports for true gaze rays (N): pixels (N, 2) and confidence (N,).
+
+    The tracker maps the eye's direction to the camera as calibrated at one depth (the
+    parallax), turns it by the error angles ``error_deg`` (N, 2), and projects it through the
+    lens; samples it lost (``valid`` False), or whose ray points behind the camera, are NaN
+    with confidence 0.
+    """
+    from gaze_autonomy.gaze.camera import project_points, world_points_to_camera
+
+    Q = eye_W + calibration_depth_m * dir_W
+    p_C = world_points_to_camera(Q, p_WH, q_WH, head_T_camera)
+    ahead = p_C[:, 2] > 0
+    z = np.where(ahead, p_C[:, 2], 1.0)
+    err = np.deg2rad(error_deg)
+    ax = np.arctan(p_C[:, 0] / z) + err[:, 0]
+    ay = np.arctan(p_C[:, 1] / z) + err[:, 1]
+    uv = project_points(np.stack([np.tan(ax), np.tan(ay), np.ones_like(ax)], 1), camera)
+    lost = ~valid | ~ahead | (np.abs(ax) >= np.pi / 2) | (np.abs(ay) >= np.pi / 2)
+    uv[lost] = np.nan
+    return uv, np.where(lost, 0.0, confidence)

@@ -1,0 +1,470 @@
+"""What the operator sees of the world, and what it makes of it: is a primitive done, is the
+robot doing something else?
+
+Pure functions over object and gripper poses (world frame, (p, q) with w-first quaternions),
+the held object (the station's ``grasp.state``, or an object moving rigidly with the gripper),
+and the previous view (for speeds). The operator does not see the executor's internals; it
+judges a primitive by its post-condition as a person would see it:
+
+- reach X: X is held;
+- move H to T: H has arrived, at rest, where the next act on T starts (its working part —
+  the spoon's bowl, the pitcher's spout, a lid — over T's opening), or beside T;
+- set down H: H is upright on the table, at rest, and released;
+- open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out);
+- close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
+- stir / scoop / drop / pour / spray: H worked in T's region (seen moving there, then in it
+  for ACT_SEEN_SHARE of the act's nominal time; pour: tilted past POUR_SEEN_TILT_RAD and back
+  upright) and then stayed at rest for STILL_S or left.
+
+A wrong primitive is seen as a person sees it: the gripper closing in on an object other than
+the intended one, an object other than the intended one grasped, or the held object carried
+to (or working at) an object other than the intended target, or lowered onto the table when
+it should go to a target.
+"""
+
+import functools
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from gaze_autonomy.human.activity import Primitive, grasp_frames
+from gaze_autonomy.human.hands import MANIPULATE_DURATION_S, working_point_local
+from gaze_autonomy.human.motion import Pose
+from gaze_autonomy.human.workspace import frame_pose
+
+# Speeds (m/s, rad/s) under which a body is at rest / above which it moves.
+REST_SPEED_M_S = 0.02
+REST_ANGULAR_RAD_S = np.deg2rad(8.0)
+MOVING_SPEED_M_S = 0.02
+# Upright: the object's z axis within this angle of world up; on the table: its base within
+# this height of the top.
+UPRIGHT_RAD = np.deg2rad(12.0)
+ON_TABLE_M = 0.015
+# A move has arrived: the working point within the target's radius plus this (m,
+# horizontally) and at most this high above its top (m); beside a target: footprints + this.
+ARRIVED_RADIUS_M = 0.05
+ARRIVED_ABOVE_TOP_M = 0.18
+BESIDE_M = 0.08
+SEAT_RADIUS_M = 0.03
+# Lids and caps: off the seat when this high above it (m); seated when within these (m).
+OFF_SEAT_M = 0.04
+SEATED_M = 0.006
+INSERTED_M = 0.015
+LIFTED_M = 0.09
+# Manipulations: the share of the corpus's nominal duration the held object must have spent
+# in the target's region (once seen moving there) before a rest counts as done; a pour is
+# seen when tilted this far.
+ACT_SEEN_SHARE = 0.3
+# Still: slower than these for STILL_S ends an act (the pauses inside one, where a
+# minimum-jerk piece meets the next, are shorter; those between acts longer).
+STILL_SPEED_M_S = 0.01
+STILL_ANGULAR_RAD_S = np.deg2rad(4.0)
+STILL_S = 0.12
+POUR_SEEN_TILT_RAD = np.deg2rad(45.0)
+SPRAY_RANGE_M = 0.4
+# The robot heading elsewhere: the gripper within APPROACH_M of another object's grasp frame
+# and nearer to it than to the intended one by APPROACH_MARGIN_M, while it moves.
+APPROACH_M = 0.10
+APPROACH_MARGIN_M = 0.05
+# Gripper rigidly holding an object (no grasp.state): within this of the grasp frame (m).
+HOLD_RADIUS_M = 0.05
+HOLD_DRIFT_M = 0.002
+
+
+@dataclass(frozen=True)
+class WorldView:
+    """The world at one instant: object poses (scenario order), the gripper's grasp frame,
+    and the held object's index (-1: none). Rotations as quaternions and as matrices (the
+    matrices make the per-step geometry cheap); treat the arrays as read-only."""
+
+    t_s: float
+    names: tuple[str, ...]
+    p_WO: np.ndarray  # (n, 3)
+    q_WO: np.ndarray  # (n, 4)
+    p_WG: np.ndarray  # (3,)
+    q_WG: np.ndarray  # (4,)
+    held: int
+    R_WO: np.ndarray | None = None  # (n, 3, 3); from q_WO when not given
+    R_WG: np.ndarray | None = None  # (3, 3)
+
+    def __post_init__(self):
+        from gaze_autonomy.transforms import quat_to_matrix
+
+        if self.R_WO is None:
+            object.__setattr__(self, "R_WO", quat_to_matrix(self.q_WO))
+        if self.R_WG is None:
+            object.__setattr__(self, "R_WG", quat_to_matrix(self.q_WG))
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def pose(self, name: str) -> Pose:
+        i = self.names.index(name)
+        return self.p_WO[i], self.q_WO[i]
+
+    def point(self, name: str, p_local: np.ndarray) -> np.ndarray:
+        """Points (..., 3) fixed in object ``name`` (its frame), in the world."""
+        i = self.names.index(name)
+        return self.p_WO[i] + np.asarray(p_local) @ self.R_WO[i].T
+
+    @property
+    def held_name(self) -> str:
+        return self.names[self.held] if self.held >= 0 else ""
+
+
+def infer_held(view: WorldView, previous: WorldView | None) -> int:
+    """The object moving rigidly with the gripper (within HOLD_RADIUS_M of its grasp frame,
+    its pose in the gripper frame unchanged since ``previous``), or -1."""
+    if previous is None or previous.held >= 0 and _still_held(view, previous, previous.held):
+        return previous.held if previous is not None else -1
+    for i in range(len(view.names)):
+        if np.linalg.norm(view.p_WO[i] - view.p_WG) < HOLD_RADIUS_M + _reach_of(view.names[i]):
+            if _still_held(view, previous, i) and _speed(view, previous, i) > MOVING_SPEED_M_S:
+                return i
+    return -1
+
+
+def _still_held(view: WorldView, previous: WorldView, i: int) -> bool:
+    p_now = view.R_WG.T @ (view.p_WO[i] - view.p_WG)
+    p_then = previous.R_WG.T @ (previous.p_WO[i] - previous.p_WG)
+    return bool(np.linalg.norm(p_now - p_then) < HOLD_DRIFT_M)
+
+
+def _reach_of(name: str) -> float:
+    """How far an object's frame origin can be from its grasp frames (m)."""
+    return float(np.max(np.linalg.norm(_grasp_points(name), axis=1)))
+
+
+@functools.cache
+def _grasp_points(name: str) -> np.ndarray:
+    """The origins (F, 3) of an object's grasp frames, in its frame."""
+    return np.array([_grasp_pose(name, f)[0] for f in grasp_frames(name)])
+
+
+@functools.cache
+def _seat_point(name: str) -> np.ndarray:
+    return np.array(_spec(name).frames["lid_seat"].xyz_m, dtype=float)
+
+
+@functools.cache
+def _working_local(name: str, subverb: str) -> np.ndarray:
+    return working_point_local(subverb, name)
+
+
+def _spec(name: str):
+    from gaze_autonomy.scene.catalogue import object_spec
+
+    return object_spec(name)
+
+
+def _grasp_pose(name: str, frame: str) -> Pose:
+    return frame_pose(_spec(name).frames[frame])
+
+
+def _speed(view: WorldView, previous: WorldView | None, i: int) -> float:
+    if previous is None or view.t_s <= previous.t_s:
+        return 0.0
+    return float(np.linalg.norm(view.p_WO[i] - previous.p_WO[i]) / (view.t_s - previous.t_s))
+
+
+def _angular_speed(view: WorldView, previous: WorldView | None, i: int) -> float:
+    from gaze_autonomy.transforms import quat_angle_rad
+
+    if previous is None or view.t_s <= previous.t_s:
+        return 0.0
+    return float(quat_angle_rad(view.q_WO[i], previous.q_WO[i]) / (view.t_s - previous.t_s))
+
+
+def gripper_speed(view: WorldView, previous: WorldView | None) -> float:
+    """The gripper grasp frame's speed (m/s) since ``previous``."""
+    if previous is None or view.t_s <= previous.t_s:
+        return 0.0
+    return float(np.linalg.norm(view.p_WG - previous.p_WG) / (view.t_s - previous.t_s))
+
+
+def at_rest(view: WorldView, previous: WorldView | None, name: str) -> bool:
+    """Whether object ``name`` neither moves nor turns."""
+    i = view.index(name)
+    return (
+        _speed(view, previous, i) < REST_SPEED_M_S
+        and _angular_speed(view, previous, i) < REST_ANGULAR_RAD_S
+    )
+
+
+def tilt_rad(R_WO: np.ndarray) -> float:
+    """Angle between an object's z axis and world up (from its rotation matrix)."""
+    return float(np.arccos(np.clip(R_WO[2, 2], -1.0, 1.0)))
+
+
+def radius_m(name: str) -> float:
+    """A container's (or object's) horizontal radius about its axis (m)."""
+    spec = _spec(name)
+    if "outer_radius" in spec.dims_m:
+        return float(spec.dims_m["outer_radius"])
+    return 0.5 * float(min(spec.extents_m[0], spec.extents_m[1]))
+
+
+def footprint_m(name: str) -> float:
+    """The radius of an object's footprint about its frame origin (m)."""
+    spec = _spec(name)
+    return 0.5 * float(np.hypot(spec.extents_m[0], spec.extents_m[1]))
+
+
+def upright_on_table(view: WorldView, name: str, table_z_m: float) -> bool:
+    """Whether ``name`` stands upright with its base on the table top."""
+    i = view.index(name)
+    return (
+        abs(float(view.p_WO[i][2]) - table_z_m) < ON_TABLE_M
+        and tilt_rad(view.R_WO[i]) < UPRIGHT_RAD
+    )
+
+
+def seat_offset_m(view: WorldView, lid: str, host: str) -> tuple[float, float]:
+    """(horizontal, vertical) offset (m) of ``lid``'s frame from ``host``'s ``lid_seat``."""
+    d = view.pose(lid)[0] - view.point(host, _seat_point(host))
+    return float(np.hypot(d[0], d[1])), float(d[2])
+
+
+def working_point_W(view: WorldView, held: str, subverb: str) -> np.ndarray:
+    """The held object's working point (world) for ``subverb`` (bowl, spout, origin)."""
+    return view.point(held, _working_local(held, subverb))
+
+
+def over_target(view: WorldView, point_W: np.ndarray, target: str, extra_m: float) -> bool:
+    """Whether a world point is over (or in) object ``target``: horizontally within its radius
+    plus ``extra_m`` of its axis, and no higher than ARRIVED_ABOVE_TOP_M above its top."""
+    p, q = view.pose(target)
+    d = point_W - p
+    top = float(p[2]) + float(_spec(target).extents_m[2])
+    return bool(
+        np.hypot(d[0], d[1]) < radius_m(target) + extra_m and point_W[2] < top + ARRIVED_ABOVE_TOP_M
+    )
+
+
+def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None) -> bool:
+    """Whether a move of ``held`` toward ``target`` has got where it goes (position only)."""
+    subverb = next_prim.subverb if next_prim is not None and next_prim.target == target else ""
+    if subverb in ("close", "insert", "screw"):
+        horizontal, vertical = seat_offset_m(view, held, target)
+        return horizontal < SEAT_RADIUS_M and -0.01 < vertical < ARRIVED_ABOVE_TOP_M
+    if subverb == "spray":
+        d = view.pose(held)[0] - view.pose(target)[0]
+        return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M)
+    if subverb:
+        extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
+        return over_target(view, working_point_W(view, held, subverb), target, extra)
+    d = view.pose(held)[0] - view.pose(target)[0]
+    return bool(np.hypot(d[0], d[1]) < footprint_m(target) + footprint_m(held) + BESIDE_M)
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What the operator has seen of the current primitive so far."""
+
+    worked_s: float = 0.0  # time the held object spent in the target's region, once engaged
+    max_tilt_rad: float = 0.0
+    engaged: bool = False  # the robot has visibly started on it
+    still_s: float = 0.0  # how long the held object has been at rest
+
+
+def _in_act_region(view: WorldView, prim: Primitive) -> bool:
+    held, target, subverb = prim.held, prim.target, prim.subverb
+    if subverb == "spray":
+        return arrived(view, held, target, prim)
+    if subverb in ("open", "close", "unscrew", "screw", "lift", "insert"):
+        horizontal, vertical = seat_offset_m(view, held, target)
+        return horizontal < SEAT_RADIUS_M + 0.05 and vertical < 0.2
+    extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
+    return over_target(view, working_point_W(view, held, subverb), target, extra)
+
+
+def primitive_done(
+    prim: Primitive,
+    next_prim: Primitive | None,
+    view: WorldView,
+    previous: WorldView | None,
+    progress: Progress,
+    table_z_m: float,
+) -> tuple[bool, Progress]:
+    """Whether the world shows ``prim`` done, and the progress seen so far (see module doc)."""
+    dt = view.t_s - previous.t_s if previous is not None else 0.0
+    held = view.held_name
+    if prim.verb == "reach":
+        return held == prim.target, replace(progress, engaged=progress.engaged or held != "")
+    if prim.verb == "move":
+        engaged = progress.engaged or (
+            held == prim.held and _speed(view, previous, view.index(prim.held)) > MOVING_SPEED_M_S
+        )
+        done = (
+            held == prim.held
+            and arrived(view, prim.held, prim.target, next_prim)
+            and at_rest(view, previous, prim.held)
+        )
+        return done, replace(progress, engaged=engaged)
+    if prim.verb == "set_down":
+        i = view.index(prim.held)
+        engaged = progress.engaged or (
+            held == prim.held and _speed(view, previous, i) > MOVING_SPEED_M_S
+        )
+        done = (
+            view.held != i
+            and upright_on_table(view, prim.held, table_z_m)
+            and at_rest(view, previous, prim.held)
+        )
+        return done, replace(progress, engaged=engaged)
+    return _manipulation_done(prim, view, previous, progress, dt)
+
+
+def _manipulation_done(prim, view, previous, progress, dt) -> tuple[bool, Progress]:
+    subverb, held_name, target = prim.subverb, prim.held, prim.target
+    holding = view.held_name == held_name
+    i = view.index(held_name)
+    if subverb in ("open", "unscrew", "lift", "close", "screw", "insert"):
+        _, vertical = seat_offset_m(view, held_name, target)
+        horizontal, _ = seat_offset_m(view, held_name, target)
+        rest = at_rest(view, previous, held_name)
+        if subverb == "open":
+            done = holding and (vertical > OFF_SEAT_M or horizontal > radius_m(target))
+        elif subverb == "unscrew":
+            done = holding and vertical > 0.8 * 3 * 0.002 and rest
+        elif subverb == "lift":
+            done = holding and vertical > LIFTED_M
+        elif subverb == "insert":
+            done = holding and horizontal < SEAT_RADIUS_M and vertical < INSERTED_M and rest
+        else:  # close, screw: seated and let go
+            done = (not holding) and horizontal < SEAT_RADIUS_M and vertical < SEATED_M and rest
+        moving = _speed(view, previous, i) > MOVING_SPEED_M_S
+        return done, replace(progress, engaged=progress.engaged or (holding and moving))
+    # stir, scoop, drop, pour, spray: worked in the region, then at rest or gone.
+    in_region = holding and _in_act_region(view, prim)
+    moving = (
+        _speed(view, previous, i) > MOVING_SPEED_M_S
+        or _angular_speed(view, previous, i) > REST_ANGULAR_RAD_S
+    )
+    engaged = progress.engaged or (in_region and moving)
+    worked = progress.worked_s + (dt if in_region and engaged else 0.0)
+    max_tilt = max(progress.max_tilt_rad, tilt_rad(view.R_WO[i]))
+    still_now = (
+        _speed(view, previous, i) < STILL_SPEED_M_S
+        and _angular_speed(view, previous, i) < STILL_ANGULAR_RAD_S
+    )
+    still = progress.still_s + dt if still_now else 0.0
+    progress = Progress(worked, max_tilt, engaged, still)
+    enough = worked >= ACT_SEEN_SHARE * MANIPULATE_DURATION_S[subverb]
+    if subverb == "pour":
+        enough = enough and max_tilt > POUR_SEEN_TILT_RAD and tilt_rad(view.R_WO[i]) < UPRIGHT_RAD
+    # A pause is not an end: the act is over when the object stays still, or has left.
+    done = enough and (not in_region or still >= STILL_S)
+    return done, progress
+
+
+def _nearest_grasp_distance(view: WorldView, name: str) -> float:
+    return float(np.min(np.linalg.norm(view.point(name, _grasp_points(name)) - view.p_WG, axis=1)))
+
+
+# A distance shrinking by more than this between two views counts as an approach (m).
+APPROACH_STEP_M = 2e-4
+
+
+def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | None) -> bool:
+    """Whether the robot is visibly doing something other than ``prim`` (None: nothing is
+    intended, so closing in on any object, or carrying toward one, is wrong)."""
+    if previous is None:
+        return False
+    held = view.held_name
+    reach_target = prim.target if prim is not None and prim.verb == "reach" else ""
+    intended_held = prim.held if prim is not None and prim.verb != "reach" else ""
+    if held and held not in (intended_held, reach_target) and previous.held != view.held:
+        return True  # something else was just grasped
+    if not held:
+        if reach_target:
+            d_target = _nearest_grasp_distance(view, reach_target)
+            toward_target = _nearest_grasp_distance(previous, reach_target) - d_target
+        else:
+            d_target, toward_target = np.inf, -np.inf
+        for name in view.names:
+            if name == reach_target or _riding_on(view, name, reach_target):
+                continue
+            d = _nearest_grasp_distance(view, name)
+            toward = _nearest_grasp_distance(previous, name) - d
+            # Closing in on it, faster than on the intended one (passing by does not count).
+            closing = toward > APPROACH_STEP_M and toward > toward_target
+            if closing and d < APPROACH_M and d + APPROACH_MARGIN_M < d_target:
+                return True
+        return False
+    target = prim.target if prim is not None and prim.verb != "reach" and held == prim.held else ""
+    if target == "table":
+        target = ""
+    if _carried_to_other(view, previous, held, target):
+        return True
+    if prim is not None and prim.verb in ("move", "manipulate") and target:
+        # Lowered onto the table away from the target: a set-down instead.
+        p = view.pose(held)[0]
+        d = p - view.pose(target)[0]
+        lowering = p[2] < previous.pose(held)[0][2] - APPROACH_STEP_M
+        far = np.hypot(d[0], d[1]) > footprint_m(target) + footprint_m(held) + BESIDE_M
+        return bool(lowering and far and p[2] - _table_z(view, held) < ON_TABLE_M + 0.01)
+    return False
+
+
+def _table_z(view: WorldView, held: str) -> float:
+    """The table height seen as the lowest base of the other objects."""
+    return float(min(view.p_WO[i][2] for i in range(len(view.names)) if view.names[i] != held))
+
+
+def _riding_on(view: WorldView, name: str, host: str) -> bool:
+    """Whether ``name`` is a lid or cap sitting on (or near) ``host``'s seat."""
+    if not host or _spec(name).fits_on != host:
+        return False
+    horizontal, vertical = seat_offset_m(view, name, host)
+    return horizontal < SEAT_RADIUS_M and abs(vertical) < 0.05
+
+
+def _axis_distance_m(view: WorldView, point_W: np.ndarray, name: str) -> float:
+    d = point_W - view.pose(name)[0]
+    return float(np.hypot(d[0], d[1]))
+
+
+def business_point_local(name: str) -> np.ndarray:
+    """Where a held object does its work, in its frame: a spoon's bowl, a container's spout
+    or mouth, else (lids, caps, sponges) its frame origin."""
+    from gaze_autonomy.human.manipulation import pivot_point, tool_point
+
+    spec = _spec(name)
+    if "bowl" in spec.regions:
+        return tool_point(name)
+    if "contents" in spec.frames:
+        return pivot_point(name)[0]
+    return np.zeros(3)
+
+
+def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: str) -> bool:
+    """Whether the held object's business end closes in over an object other than
+    ``target`` (and other than what rides on the held object or on the target), faster than
+    on the target and not already over it."""
+    local = _business_local(held)
+    point, before = view.point(held, local), previous.point(held, local)
+    if target:
+        if over_target(view, point, target, ARRIVED_RADIUS_M):
+            return False
+        toward_target = _axis_distance_m(previous, before, target) - _axis_distance_m(
+            view, point, target
+        )
+    else:
+        toward_target = -np.inf
+    for name in view.names:
+        if name in (held, target) or _riding_on(view, name, held) or _riding_on(view, name, target):
+            continue
+        if _spec(held).fits_on == name and not target:
+            continue
+        if not over_target(view, point, name, 0.0):
+            continue
+        toward = _axis_distance_m(previous, before, name) - _axis_distance_m(view, point, name)
+        if toward > APPROACH_STEP_M and toward > toward_target:
+            return True
+    return False
+
+
+@functools.cache
+def _business_local(name: str) -> np.ndarray:
+    return business_point_local(name)

@@ -1,0 +1,376 @@
+"""The simulated operator alone: it reacts to the world it sees (poses set by hand here), never
+to a timeline; its gaze is the corpus person's, readable by the gaze systems."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+
+from gaze_autonomy.human.activity import load_activity
+from gaze_autonomy.human.operator import SimulatedOperator, operator_setup
+from gaze_autonomy.human.operator_model import EVIDENCE_S, OperatorConfig
+from gaze_autonomy.human.subjects import make_operator_subject, make_subjects
+from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.scene.scenario import load_scenario, object_poses
+from gaze_autonomy.scene.station import build_station
+
+DT = 1.0 / 60.0
+
+
+@pytest.fixture(scope="module")
+def station():
+    scenario = load_scenario("powdered_drink")
+    diagram, handles = build_station(scenario)
+    return scenario, diagram, handles
+
+
+class HandWorld:
+    """Object and gripper poses put where a test says, fed to a standalone operator."""
+
+    def __init__(self, station, config=None, seed=0, operator_index=0, run=0):
+        scenario, diagram, handles = station
+        self.handles = handles
+        self.operator = SimulatedOperator.for_station(
+            handles,
+            "powdered_drink",
+            seed=seed,
+            operator_index=operator_index,
+            run=run,
+            config=config or OperatorConfig(patience_s=0.0),
+        )
+        plant = handles.plant
+        ctx = diagram.CreateDefaultContext()
+        self.poses = list(plant.get_body_poses_output_port().Eval(plant.GetMyContextFromRoot(ctx)))
+        self.X_BG = handles.gripper_grasp_frame.GetFixedPoseInBodyFrame()
+        self.gripper_body = int(handles.gripper_grasp_frame.body().index())
+        self.X_WO = {n: RigidTransform(X) for n, X in object_poses(scenario).items()}
+        self.X_WG = self.poses[self.gripper_body].multiply(self.X_BG)
+        self.held = -1
+        self.simulator = Simulator(self.operator)
+        self.context = self.simulator.get_mutable_context()
+        self._fix()
+
+    def column(self, name):
+        return (
+            self.handles.object_index(name) if name != "table" else len(self.handles.object_names)
+        )
+
+    def put(self, name, X_WO):
+        self.X_WO[name] = X_WO
+
+    def grip(self, X_WG, holding=None):
+        """The gripper at X_WG; ``holding`` moves with it (kept where it is in the gripper)."""
+        if holding is not None:
+            X_GO = self.X_WG.inverse().multiply(self.X_WO[holding])
+            self.X_WO[holding] = X_WG.multiply(X_GO)
+        self.X_WG = X_WG
+
+    def _fix(self):
+        poses = list(self.poses)
+        for name, X in self.X_WO.items():
+            poses[int(self.handles.object_body(name).index())] = X
+        poses[self.gripper_body] = self.X_WG.multiply(self.X_BG.inverse())
+        value = self.handles.plant.get_body_poses_output_port().Allocate()
+        value.set_value(poses)
+        self.operator.GetInputPort("body_poses").FixValue(self.context, value)
+        self.operator.GetInputPort("grasp_state").FixValue(self.context, [float(self.held)])
+
+    def run(self, t_s, each=None):
+        """Advances to ``t_s``, one sample at a time; ``each(t)`` may move things first."""
+        samples = []
+        t = self.context.get_time()
+        while t < t_s - 1e-9:
+            t = min(t_s, t + DT)
+            if each is not None:
+                each(t)
+            self._fix()
+            self.simulator.AdvanceTo(t)
+            samples.append(self.sample())
+        return samples
+
+    def sample(self):
+        op, ctx = self.operator, self.context
+        return {
+            "t": ctx.get_time(),
+            "intent": op.GetOutputPort("intent").Eval(ctx).copy(),
+            "buttons": op.GetOutputPort("buttons").Eval(ctx).copy(),
+            "idle": op.GetOutputPort("idle").Eval(ctx)[0],
+            "truth": op.GetOutputPort("gaze_truth").Eval(ctx).copy(),
+            "uv": op.GetOutputPort("gaze_pixel").Eval(ctx).copy(),
+        }
+
+    @property
+    def state(self):
+        return self.operator.state(self.context)
+
+    def skip_to(self, index):
+        """The operator takes primitives before ``index`` as done (as a Context edit)."""
+        import copy
+
+        state = copy.deepcopy(self.state)
+        state.index, state.phase, state.phase_until_s = index, "intent", 0.0
+        self.context.get_mutable_abstract_state(0).set_value(state)
+
+
+def lifted(X, dz):
+    return RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, dz])
+
+
+def test_the_intent_advances_only_when_the_world_shows_the_primitive_done(station):
+    w = HandWorld(station)
+    samples = w.run(4.0)
+    intent = samples[-1]["intent"]
+    # Reach the pitcher lid: the first primitive of the dominant hand, and nothing has moved.
+    assert intent[0] == 0 and VERBS[int(intent[1])] == "reach"
+    assert intent[2] == w.column("pitcher_lid")
+    assert {s["intent"][0] for s in samples if s["intent"][0] >= 0} == {0}
+    # The gripper closes on the lid (grasp.state): reached; next, open the pitcher with it.
+    w.grip(w.X_WO["pitcher_lid"], holding=None)
+    w.held = w.handles.object_index("pitcher_lid")
+    s = w.run(4.0 + 3 * DT)[-1]
+    assert s["intent"][0] == 1 and s["intent"][3] == w.column("pitcher_lid")
+    assert s["intent"][5] == pytest.approx(4.0, abs=1.5 * DT)  # onset: when it was seen
+    # Held but not lifted off the seat: the pitcher is not open, however long one waits.
+    assert w.run(7.0)[-1]["intent"][0] == 1
+    # Lifted 6 cm off its seat: open. Set down on the table, upright, released: set down.
+    w.grip(lifted(w.X_WG, 0.06), holding="pitcher_lid")
+    assert w.run(7.2)[-1]["intent"][0] == 2
+    X_spot = RigidTransform([0.45, 0.25, 0.75])
+    w.grip(X_spot.multiply(w.X_WO["pitcher_lid"].inverse().multiply(w.X_WG)), holding="pitcher_lid")
+    assert w.run(8.0)[-1]["intent"][0] == 2  # on the table, but still held
+    w.held = -1
+    assert w.run(8.3)[-1]["intent"][0] == 3  # released: next, reach the spoon
+    assert w.state.patience_advances == 0
+
+
+def test_without_the_world_the_intent_waits_for_patience(station):
+    w = HandWorld(station, OperatorConfig(patience_s=1.5))
+    samples = w.run(5.5)
+    go = samples[0]["intent"]
+    first = [s for s in samples if s["intent"][0] == 0]
+    go_s = first[-1]["intent"][6]
+    moved_on = next(s["t"] for s in samples if s["intent"][0] == 1)
+    assert moved_on == pytest.approx(go_s + 1.5, abs=2 * DT)
+    assert w.state.patience_advances == samples[-1]["intent"][0] >= 1
+    # The next primitive needs the lid in the hand, which it is not: the operator first
+    # wants it fetched (a recovery), and says so.
+    s = [s for s in samples if s["intent"][0] == 1][-1]
+    assert VERBS[int(s["intent"][1])] == "reach" and s["intent"][7] == 1.0
+    assert go[0] == -1  # lead-in: no intent yet
+
+
+def approach(w, name, t0, t1, start_m=0.3, end_m=0.03):
+    """The gripper comes down on ``name``'s grasp site from above between t0 and t1."""
+    X_site = w.X_WO[name].multiply(
+        RigidTransform(
+            w.handles.plant.GetFrameByName(
+                "grasp", w.handles.object_body(name).model_instance()
+            ).GetFixedPoseInBodyFrame()
+        )
+    )
+
+    def each(t):
+        s = np.clip((t - t0) / (t1 - t0), 0.0, 1.0)
+        w.grip(lifted(X_site, start_m + (end_m - start_m) * s))
+
+    return each
+
+
+def test_a_wrong_reach_is_vetoed_after_the_reaction_time(station):
+    w = HandWorld(station)
+    w.run(3.0)
+    assert w.sample()["intent"][2] == w.column("pitcher_lid")
+    samples = w.run(6.0, approach(w, "mug", 3.0, 5.0))
+    vetoed = [s["t"] for s in samples if s["buttons"][1] > 0]
+    assert vetoed, "the robot went for the mug and nobody vetoed"
+    # It is seen once the gripper is within 10 cm of the mug's handle and closing in.
+    seen = w.state  # the reaction time of this operator
+    reaction = w.operator.setup.traits.reaction_s
+    t_close = 3.0 + 2.0 * (0.3 - 0.10) / (0.3 - 0.03)
+    assert vetoed[0] == pytest.approx(t_close + EVIDENCE_S + reaction, abs=0.06)
+    assert 0.25 <= reaction <= 0.6 and seen.vetoes == 1
+    # The intent is unchanged and looked at again: the eyes go back to the lid.
+    after = [s for s in samples if s["t"] > vetoed[0] + 0.5]
+    assert all(s["intent"][2] == w.column("pitcher_lid") for s in after)
+    assert any(s["truth"][3] == w.column("pitcher_lid") for s in after)
+
+
+def test_the_right_reach_is_not_vetoed(station):
+    w = HandWorld(station)
+    w.run(2.5)
+    samples = w.run(4.5, approach(w, "pitcher_lid", 2.5, 4.0))
+    assert not any(s["buttons"][1] for s in samples)
+
+
+def test_idle_periods_hold_no_intent_and_are_flagged(station):
+    w = HandWorld(
+        station, OperatorConfig(patience_s=0.0, idle_at_start_s=4.0, idle_kinds={"talk": 1.0})
+    )
+    samples = w.run(6.0)
+    idle = [s for s in samples if s["t"] < 4.0 - 1e-9]
+    assert all(s["idle"] == 1.0 and s["intent"][0] == -1 for s in idle)
+    # Talking to someone beside the table: the eyes are off the table.
+    assert np.mean([s["truth"][3] == -1 for s in idle[60:]]) > 0.9
+    later = [s for s in samples if s["t"] > 4.0 + 1e-9]
+    assert all(s["idle"] == 0.0 for s in later)
+    assert later[-1]["intent"][0] == 0 and later[0]["intent"][5] == pytest.approx(4.0, abs=DT)
+
+
+def test_after_a_done_primitive_an_idle_period_may_come(station):
+    w = HandWorld(
+        station, OperatorConfig(patience_s=1.0, idle_probability=1.0, idle_duration_s=[2.0, 2.0])
+    )
+    samples = w.run(6.5)
+    idle = np.array([s["idle"] for s in samples])
+    start = int(np.argmax(idle))
+    length = int(np.argmin(idle[start:]))
+    assert idle.any() and length * DT == pytest.approx(2.0, abs=2 * DT)
+    first_done = next(s["t"] for s in samples if s["intent"][0] >= 1 or s["idle"])
+    assert samples[start]["t"] == pytest.approx(first_done, abs=DT)
+    assert all(s["intent"][0] == -1 for s in samples if s["idle"])
+
+
+def test_the_eyes_go_to_the_target_and_the_go_time_is_the_lead_after(station):
+    w = HandWorld(station)
+    samples = w.run(5.0)
+    onset = next(s for s in samples if s["intent"][0] == 0)
+    t_onset, go_s = onset["intent"][5], samples[-1]["intent"][6]
+    # The intent's first look: the saccade after the onset, then the eyes are on the lid.
+    after = [s for s in samples if s["t"] >= t_onset]
+    first_saccade = next(i for i, s in enumerate(after) if s["truth"][4] == 1)
+    landed = next(s for s in after[first_saccade:] if s["truth"][4] == 0)
+    assert landed["truth"][3] == w.column("pitcher_lid")
+    arrival = landed["t"]
+    assert arrival - t_onset < 0.5  # a saccade latency and a saccade
+    lead = go_s - arrival
+    assert 0.05 <= lead <= 1.3 and lead == pytest.approx(w.state.lead_s, abs=DT)
+    # While nothing moves the eyes stay with the intended target most of the time.
+    fixating = [s for s in samples if s["t"] > arrival and s["truth"][3] >= 0]
+    assert np.mean([s["truth"][3] == w.column("pitcher_lid") for s in fixating]) > 0.7
+
+
+def test_the_eyes_follow_a_carried_object_to_where_it_goes(station):
+    w = HandWorld(station)
+    # Lid off and on the table, the spoon reached: the intent is to move it to the pitcher.
+    w.put("pitcher_lid", RigidTransform([0.45, 0.25, 0.75]))
+    spoon_top = w.X_WO["spoon"].translation() + [0, 0, 0.03]
+    w.grip(RigidTransform(RotationMatrix.MakeXRotation(math.pi), spoon_top))
+    w.held = w.handles.object_index("spoon")
+    op = w.operator
+    w.skip_to(4)  # reach lid, open, set down, reach spoon: done
+    start = w.X_WG.translation().copy()
+    goal = w.X_WO["pitcher"].translation() + [0.0, 0.0, 0.35]
+
+    def carry(t):
+        s = np.clip((t - 1.0) / 2.0, 0.0, 1.0)
+        s = s**3 * (10 - 15 * s + 6 * s**2)
+        w.grip(RigidTransform(w.X_WG.rotation(), start + s * (goal - start)), holding="spoon")
+
+    samples = w.run(2.7, carry)
+    moving = [s for s in samples if 1.2 < s["t"] and s["truth"][4] == 0 and s["truth"][3] >= 0]
+    cols = [int(s["truth"][3]) for s in moving]
+    spoon, pitcher = w.column("spoon"), w.column("pitcher")
+    assert all(s["intent"][0] == 4 for s in samples) and op is w.operator
+    assert np.mean([c in (spoon, pitcher) for c in cols]) > 0.8
+    assert spoon in cols and pitcher in cols  # the held object and where it goes
+    # The fixated point rides on the spoon: smooth pursuit, not a stare at the old place.
+    spoon_looks = [s for s in moving if s["truth"][3] == spoon]
+    p_spoon = np.array([s["truth"][:3] for s in spoon_looks])
+    assert np.ptp(p_spoon[:, 2]) > 0.05
+    # Over the pitcher and at rest: the move is seen done; next, stir.
+    assert w.run(3.5, carry)[-1]["intent"][0] == 5
+
+
+def test_same_seed_same_operator_and_runs_differ(station):
+    a = HandWorld(station, seed=5, run=1)
+    b = HandWorld(station, seed=5, run=1)
+    c = HandWorld(station, seed=5, run=2)
+    ua, ub, uc = (np.array([s["uv"] for s in w.run(1.5)]) for w in (a, b, c))
+    np.testing.assert_array_equal(ua, ub)
+    assert not np.allclose(np.nan_to_num(ua), np.nan_to_num(uc))
+
+
+def test_operators_are_people_the_corpus_never_saw():
+    # Another seed sequence for every (seed, index): no operator is a corpus subject.
+    corpus = {s.bias_deg for seed in range(3) for s in make_subjects(seed)}
+    operators = [make_operator_subject(seed, i) for seed in range(3) for i in range(12)]
+    assert not corpus & {op.bias_deg for op in operators}
+    assert [op.subject for op in operators[:2]] == ["op01", "op02"]
+
+
+def test_an_activity_object_the_station_lacks_is_named():
+    from gaze_autonomy.errors import SceneError
+
+    with pytest.raises(SceneError, match="spoon.*station objects: mug, pitcher, pitcher_lid"):
+        operator_setup(load_activity("powdered_drink"), ("pitcher", "pitcher_lid", "mug"))
+
+
+def test_the_gaze_systems_see_what_the_operator_looks_at():
+    """operator -> GazeRayReconstructor -> GazeObjectSensor on the station: while the
+    operator fixates its intended target, the sensor's gaze object is that target."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from gaze_autonomy.gaze.systems import GazeObjectSensor, GazeRayReconstructor
+    from gaze_autonomy.gaze.targets import support_plane_from_scenario, targets_from_catalogue
+    from gaze_autonomy.human.operator import GAZE_READOUT_OFFSET_S
+    from gaze_autonomy.scene.station import fix_hold_inputs, make_simulator
+
+    scenario = load_scenario("powdered_drink")
+    builder = DiagramBuilder()
+    station, handles = build_station(scenario)
+    builder.AddNamedSystem("station", station)
+    op = builder.AddNamedSystem(
+        "operator", SimulatedOperator.for_station(handles, "powdered_drink", seed=1)
+    )
+    setup = op.setup
+    rays = builder.AddNamedSystem(
+        "rays",
+        GazeRayReconstructor(setup.camera, setup.head_T_camera, offset_s=GAZE_READOUT_OFFSET_S),
+    )
+    targets = targets_from_catalogue(handles.object_names, support_plane_from_scenario(scenario))
+    sensor = builder.AddNamedSystem("sensor", GazeObjectSensor(handles.plant, targets))
+    builder.Connect(station.GetOutputPort("body_poses"), op.GetInputPort("body_poses"))
+    builder.Connect(station.GetOutputPort("grasp.state"), op.GetInputPort("grasp_state"))
+    for name in ("gaze_pixel", "gaze_confidence", "gaze_valid", "head_pose"):
+        builder.Connect(op.GetOutputPort(name), rays.GetInputPort(name))
+    for name in ("gaze_ray", "gaze_ray_valid"):
+        builder.Connect(rays.GetOutputPort(name), sensor.GetInputPort(name))
+    builder.Connect(station.GetOutputPort("body_poses"), sensor.GetInputPort("body_poses"))
+    for name in ("arm.desired_state", "gripper.command", "grasp.command"):
+        builder.ExportInput(station.GetInputPort(name), name)
+    diagram = builder.Build()
+    simulator = make_simulator(diagram, handles)
+    context = simulator.get_mutable_context()
+    fix_hold_inputs(diagram, handles, context)
+    op_ctx, sensor_ctx = op.GetMyContextFromRoot(context), sensor.GetMyContextFromRoot(context)
+    rows = []
+    for k in range(1, 6 * 60):
+        simulator.AdvanceTo(k / 60.0 + 2e-3)  # after the sensor's sample
+        truth = op.GetOutputPort("gaze_truth").Eval(op_ctx)
+        target = op.GetOutputPort("intent").Eval(op_ctx)[2]
+        seen = sensor.GetOutputPort("gaze_object_index").Eval(sensor_ctx)[0]
+        rows.append((truth[3], target, seen))
+    rows = np.array(rows)
+    on_target = rows[(rows[:, 0] == rows[:, 1]) & (rows[:, 1] >= 0)]
+    assert len(on_target) > 100
+    assert np.mean(on_target[:, 2] == on_target[:, 1]) > 0.6
+
+
+def test_watching_a_person_do_it_the_intent_keeps_pace_with_the_world():
+    """A corpus trial's hands move the objects (PlannedHandsWorld): the operator, who does
+    not know the plan, sees each of the dominant hand's primitives done as it ends (a lid
+    is open once it is off its seat, before the hand has finished lifting it)."""
+    from gaze_autonomy.human.generator import plan_trial
+    from gaze_autonomy.human.operator_world import run_operator_on_plan
+
+    plan = plan_trial("powdered_drink", 0, 1, seed=0)
+    dominant = [p.label for p in plan.hands.primitives if p.role == "dominant"]
+    run = run_operator_on_plan(plan, seed=0, duration_s=dominant[5].t_end_s + 0.5)
+    index = run.intent[:, 0]
+    for k, label in enumerate(dominant[:5]):
+        seen = run.t_s[np.argmax(index > k)]
+        early = 0.6 if label.subverb == "open" else 0.25
+        assert label.t_end_s - early < seen < label.t_end_s + 0.3, (k, label.verb, seen)
+    assert not run.buttons[:, 1].any()  # nothing wrong was done: no veto
