@@ -374,3 +374,25 @@ def test_watching_a_person_do_it_the_intent_keeps_pace_with_the_world():
         early = 0.6 if label.subverb == "open" else 0.25
         assert label.t_end_s - early < seen < label.t_end_s + 0.3, (k, label.verb, seen)
     assert not run.buttons[:, 1].any()  # nothing wrong was done: no veto
+
+
+def test_operator_configs_load_from_yaml_and_bad_ones_are_named(tmp_path):
+    from gaze_autonomy.errors import ConfigError
+    from gaze_autonomy.human.operator_model import load_operator_config
+
+    good = tmp_path / "op.yaml"
+    good.write_text(
+        "patience_s: 12\nidle_probability: 0.25\nidle_kinds: {talk: 2, look_around: 1}\n"
+    )
+    config = load_operator_config(good)
+    assert config.patience_s == 12 and config.idle_kinds == {"talk": 2, "look_around": 1}
+    for text, match in (
+        ("patince_s: 3\n", "patince_s is not a known key; known: .*patience_s"),
+        ("idle_probability: 1.5\n", "idle_probability is 1.5; allowed: 0 .. 1"),
+        ("idle_kinds: {nap: 1}\n", "idle_kinds.nap is not an idle kind; allowed: look_around"),
+        ("idle_duration_s: [5, 2]\n", r"idle_duration_s is \[5, 2\]; allowed: \[min, max\]"),
+    ):
+        bad = tmp_path / "bad.yaml"
+        bad.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_operator_config(bad)

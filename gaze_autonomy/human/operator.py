@@ -127,7 +127,7 @@ class SimulatedOperator(LeafSystem):
         self._grasp_state = self.DeclareVectorInputPort("grasp_state", 1)
         self._proposal = self.DeclareVectorInputPort("proposal", 2)
         self._state = self.DeclareAbstractState(AbstractValue.Make(initial_state(setup)))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(OPERATOR_PERIOD_S, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(OPERATOR_PERIOD_S, 0.0, self.handle_update)
         outputs = (
             ("gaze_pixel", 2, lambda s: s.out.uv_px),
             ("gaze_confidence", 1, lambda s: [s.out.confidence]),
@@ -206,7 +206,9 @@ class SimulatedOperator(LeafSystem):
 
         return replace(view, held=held)
 
-    def _update(self, context, state) -> None:
+    def handle_update(self, context, state) -> None:
+        """The 60 Hz event's handler: writes the next OperatorState into ``state`` (public so
+        that the benchmark can time it on a diagram context; it never changes ``context``)."""
         current = self._read(context)
         view = self._view(context, current.previous_view)
         proposal = self._proposal.Eval(context) if self._proposal.HasValue(context) else None

@@ -57,6 +57,7 @@ from gaze_autonomy.human.gaze_model import (
     table_look_near,
     task_fixation,
 )
+from gaze_autonomy.human.generator import _slerp_dirs, _turn
 from gaze_autonomy.human.hands import (
     Look,
     PlannedPrimitive,
@@ -771,13 +772,13 @@ def _gaze_step(setup, state, prim, view, t_s, rng, p_WH, q_WH, eye_W) -> None:
         v0 = _point_W(state.saccade_from, view) - eye_W
         t_start = state.saccade_from.t_off_s
         sv = float(min_jerk(np.array([(t_s - t_start) / max(fix.t_on_s - t_start, 1e-9)]))[0])
-        d = _slerp(_unit(v0), _unit(v1), sv)
+        d = _slerp_dirs(_unit(v0)[None], _unit(v1)[None], np.array([sv]))[0]
         r = np.linalg.norm(v0) + (np.linalg.norm(v1) - np.linalg.norm(v0)) * sv
     else:
         sv = 0.0
         d = _unit(v1)
         r = float(np.linalg.norm(v1))
-    d = _turn(d, np.deg2rad(state.offset_deg) * (1.0 - sv))
+    d = _turn(d[None], (np.deg2rad(state.offset_deg) * (1.0 - sv))[None])[0]
     por = eye_W + r * d
     # Blinks, dropouts, glitches and the tracker's error (tracker.make_tracker_errors).
     if t_s >= state.next_blink_s:
@@ -831,24 +832,6 @@ def _gaze_step(setup, state, prim, view, t_s, rng, p_WH, q_WH, eye_W) -> None:
     out.por_W = por
     out.fixated_column = setup.column(fix.look.body) if not in_saccade else -1
     out.saccade = bool(in_saccade)
-
-
-def _slerp(a: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
-    theta = math.acos(float(np.clip(a @ b, -1.0, 1.0)))
-    if theta < 1e-6:
-        return _unit((1.0 - s) * a + s * b)
-    return _unit((math.sin((1.0 - s) * theta) * a + math.sin(s * theta) * b) / math.sin(theta))
-
-
-def _turn(d: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
-    """``d`` turned by two small angles about axes across it (generator._turn, one ray)."""
-    e1 = np.array([d[1], -d[0], 0.0])  # d x z
-    n = math.hypot(d[0], d[1])
-    e1 = e1 / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])
-    e2 = np.array(
-        [e1[1] * d[2] - e1[2] * d[1], e1[2] * d[0] - e1[0] * d[2], e1[0] * d[1] - e1[1] * d[0]]
-    )
-    return _unit(d + angles_rad[0] * e1 + angles_rad[1] * e2)
 
 
 # ------------------------------------------------------------------------------ step
