@@ -1,5 +1,6 @@
 """The corpus generator: deterministic bytes, valid recording@1 folders, truth kept aside."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -9,6 +10,7 @@ from gaze_autonomy.cli import main
 from gaze_autonomy.errors import ActivityError
 from gaze_autonomy.human.generator import (
     TRUTH_DIR,
+    TRUTH_SUBJECT_FILE,
     generate_corpus,
     plan_trial,
     read_truth,
@@ -56,6 +58,12 @@ def test_every_trial_is_a_valid_recording(corpus):
         # ignores (the recording reads the same without it).
         assert (folder / TRUTH_DIR / "gaze_truth.csv").is_file()
         assert rec.meta.extra["generator"]["seed"] == 3
+        # The subject's true parameters are truth too: meta.json holds none of them.
+        subject = json.loads((folder / TRUTH_DIR / TRUTH_SUBJECT_FILE).read_text())
+        assert {"bias_deg", "gaze_lead_s", "precision_deg", "blink_rate_per_min"} <= set(subject)
+        meta_text = (folder / "meta.json").read_text()
+        hidden = set(subject) - {"subject", "dominant_hand"}  # these two a lab does know
+        assert not [key for key in hidden if f'"{key}"' in meta_text]
 
 
 def test_same_seed_same_bytes_whatever_subset_or_processes(corpus, tmp_path):

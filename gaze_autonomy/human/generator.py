@@ -67,8 +67,12 @@ TRIAL_STREAM = 2
 TRUTH_DIR = "truth"
 TRUTH_GAZE_FILE = "gaze_truth.csv"
 TRUTH_FIXATIONS_FILE = "fixations.csv"
+# The subject's true parameters (calibration bias, gaze lead, precision, blink rate...): a lab
+# never has them, so they are truth, not meta.
+TRUTH_SUBJECT_FILE = "subject.json"
 GENERATOR_NAME = "gaze_autonomy.human"
-GENERATOR_VERSION = 1
+# 2: the subject's parameters moved from meta.json's extra.generator to truth/subject.json.
+GENERATOR_VERSION = 2
 
 
 def trial_seed_sequence(
@@ -295,7 +299,6 @@ def trial_recording(plan: TrialPlan) -> Recording:
                 "version": GENERATOR_VERSION,
                 "seed": plan.seed,
                 "scenario": ws.scenario_name,
-                "subject": plan.subject.to_json(),
                 "roles": plan.hands.roles,
             }
         },
@@ -321,7 +324,8 @@ def _fmt(values, digits: int = 6) -> list[str]:
 
 
 def truth_files(plan: TrialPlan) -> dict[str, bytes]:
-    """The truth side files (relative path -> bytes): per-sample true gaze, fixation plan."""
+    """The truth side files (relative path -> bytes): per-sample true gaze, fixation plan,
+    blink and dropout events, the subject's true parameters."""
     t = plan.gaze_times()
     truth = plan.true_gaze(t)
     uv = plan.ideal_pixels(truth)
@@ -385,6 +389,9 @@ def truth_files(plan: TrialPlan) -> dict[str, bytes]:
         f"{TRUTH_DIR}/{TRUTH_GAZE_FILE}": gaze,
         f"{TRUTH_DIR}/{TRUTH_FIXATIONS_FILE}": fixations,
         f"{TRUTH_DIR}/events.json": (blinks + "\n").encode("utf-8"),
+        f"{TRUTH_DIR}/{TRUTH_SUBJECT_FILE}": (
+            json.dumps(plan.subject.to_json(), indent=2, sort_keys=True) + "\n"
+        ).encode("utf-8"),
     }
 
 

@@ -79,7 +79,7 @@ class SubjectParams:
     head_offset_m: tuple[float, float, float]
 
     def to_json(self) -> dict:
-        """The parameters as a JSON-friendly dict (stored in the recording's meta.extra)."""
+        """The parameters as a JSON-friendly dict (the generator's ``truth/subject.json``)."""
         d = asdict(self)
         for key in ("bias_deg", "head_offset_m"):
             d[key] = list(d[key])
