@@ -88,12 +88,16 @@ def refused(capsys, argv: list[str], names: list[str], watch=(), kind="command",
 
 def attempt(capsys, reader, argv, names, watch=(), kind="reader", name=""):
     """A mutated input: the reader accepts it (counted) or refuses it as :func:`refused` asks
-    (the command is then run on it too). Anything else (a traceback) fails the test."""
+    (the command is then run on it too; ``argv`` None: no command reads it yet, so the
+    reader's own message is checked). Anything else (a traceback) fails the test."""
     try:
         reader()
     except GazeAutonomyError as e:
         check_message(str(e), names)
-        refused(capsys, argv, names, watch, kind=kind, name=name)
+        if argv is None:
+            COUNTS[(kind, name, "refused")] += 1
+        else:
+            refused(capsys, argv, names, watch, kind=kind, name=name)
         return "refused"
     COUNTS[(kind, name, "accepted")] += 1
     return "accepted"

@@ -43,7 +43,9 @@ def tiny_corpus(tmp_path_factory) -> Path:
 
 
 def pytest_terminal_summary(terminalreporter):
-    """The bad-input battery's inputs tried, per reader and per command, and how each ended."""
+    """The bad-input battery's inputs tried, per reader and per command, and how each ended
+    (a refusal: exit 2 and one line naming the file; for a reader no command reads yet, its
+    one-line error)."""
     if not COUNTS:
         return
     tr = terminalreporter
@@ -53,6 +55,6 @@ def pytest_terminal_summary(terminalreporter):
         for name in names:
             refused, accepted = COUNTS[(kind, name, "refused")], COUNTS[(kind, name, "accepted")]
             tr.write_line(f"{kind:8} {name:36} {refused + accepted:4} tried: {refused:4} refused"
-                          f" (exit 2, one line), {accepted:4} valid and accepted")
+                          f" in one line, {accepted:4} valid and accepted")
     total = sum(COUNTS.values())
     tr.write_line(f"{'':8} {'all':36} {total:4} tried; none ended in a traceback")

@@ -426,6 +426,35 @@ def test_activity_yaml(seeds, capsys, data):
                 name="activity YAML")
 
 
+def _config_loaders():
+    from gaze_autonomy.autonomy.config import (
+        DEFAULT_AFFORDANCES,
+        DEFAULT_EXECUTOR_CONFIG,
+        load_affordances,
+        load_executor_config,
+    )
+    from gaze_autonomy.autonomy.safety import SAFETY_CONFIG_PATH, load_safety_config
+
+    return {
+        "executor config YAML": (load_executor_config, DEFAULT_EXECUTOR_CONFIG),
+        "affordances YAML": (load_affordances, DEFAULT_AFFORDANCES),
+        "safety config YAML": (load_safety_config, SAFETY_CONFIG_PATH),
+    }
+
+
+@pytest.mark.parametrize("name", ["executor config YAML", "affordances YAML",
+                                  "safety config YAML"])
+@BATTERY
+@given(data=st.data())
+def test_autonomy_config_yaml(name, capsys, data):
+    # No command takes these files yet (execute uses the shipped ones): the reader alone.
+    loader, seed = _config_loaders()[name]
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / Path(seed).name
+        path.write_bytes(yaml_mutation(data, Path(seed).read_text(encoding="utf-8")))
+        attempt(capsys, lambda: loader(path), None, [str(path)], name=name)
+
+
 # ------------------------------------------------------------- command by command: paths, options
 
 # {rec} a valid recording, {missing} a path that does not exist, {file} an existing file,

@@ -82,7 +82,9 @@ class AffordanceTable:
 def _load_typed(path: Path, schema: type, kind: str):
     from pydrake.common.yaml import yaml_load_typed
 
-    text = Path(path).read_text(encoding="utf-8")
+    from gaze_autonomy.shipped_files import read_config_text
+
+    text = read_config_text(path, kind)
     check_yaml_against_schema(text, schema, source=str(path), kind=kind)
     try:
         return yaml_load_typed(schema=schema, data=text, defaults=schema())

@@ -156,7 +156,9 @@ def load_safety_config(path: str | Path | None = None) -> SafetyConfig:
     path = SAFETY_CONFIG_PATH if path is None else Path(path)
     if not path.is_file():
         raise ConfigError(f"safety config '{path}' does not exist")
-    text = path.read_text(encoding="utf-8")
+    from gaze_autonomy.shipped_files import read_config_text
+
+    text = read_config_text(path, "safety config")
     check_yaml_against_schema(text, SafetyConfig, source=str(path), kind="safety config")
     try:
         config = yaml_load_typed(schema=SafetyConfig, data=text, defaults=SafetyConfig())

@@ -77,7 +77,8 @@ def gaze_object_angles(
 def _one_ray_angles(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> np.ndarray:
     """:func:`gaze_object_angles` of one ray on floats, operation for operation (the final
     arctan2 on the same numpy call, whose SIMD kernel differs from ``math.atan2`` in the
-    last bit), so the same numbers (tests/test_gaze_geometry.py checks it bit for bit)."""
+    last bit), so the same numbers (tests/test_gaze_geometry.py checks it bit for bit). In
+    the sensor's update it saves 11–93 % of the step (gaze/README.md, "Speed")."""
     ox, oy, oz = origin_W[0].tolist()
     d = dx, dy, dz = dir_W[0].tolist()
     y, x = [], []
@@ -117,7 +118,8 @@ def _sum_in_order(x: np.ndarray) -> np.ndarray:
 
 def _window_slope_floats(tau_s: list, goa: list, mask: list) -> list:
     """:func:`_window_slope` of one window on floats (W times, W rows of C GOA, W flags),
-    operation for operation; ~3x faster than the arrays for the online step."""
+    operation for operation. In the sensor's update it saves 7–84 % of the step against
+    :func:`_window_slope` on one window (gaze/README.md, "Speed")."""
     count = max(sum(mask), 1)
     tau = [t if m else 0.0 for t, m in zip(tau_s, mask, strict=True)]
     tau_mean = _sum_floats_in_order(tau) / count

@@ -210,8 +210,9 @@ def pixels_to_rays(uv_px: np.ndarray, cam: CameraIntrinsics) -> np.ndarray:
 
 
 def pixel_to_ray_floats(u: float, v: float, cam: CameraIntrinsics) -> tuple[float, float, float]:
-    """One row of :func:`pixels_to_rays` in plain floats (the online path's speed: ~10x
-    faster than tiny arrays), the same arithmetic in the same order."""
+    """One row of :func:`pixels_to_rays` in plain floats, the same arithmetic in the same
+    order: in the reconstructor's update it saves 270–800 µs (the Newton undistortion on
+    one-row arrays) of a ~250 µs step (gaze/README.md, "Speed")."""
     _check_camera(cam)
     x, y = undistort_point((u - cam.cx) / cam.fx, (v - cam.cy) / cam.fy, cam.distortion)
     norm = math.sqrt(x * x + y * y + 1.0)

@@ -8,7 +8,8 @@ support plane's hit, cast all those (ray, object) pairs against the meshes in ON
 the targets' merged caster (Embree finds the triangle), take the exact float64 distance to
 each triangle's plane, and keep the nearest. The same function serves a whole recording and
 one online sample (N = 1, done on plain floats: the same operations in the same order, hence
-the same numbers, ~3x faster than numpy on one-row arrays).
+the same numbers; in the sensor's update it saves 140–430 µs of a ~250 µs step against
+numpy on one-row arrays: gaze/README.md, "Speed").
 
 Optional angular tolerance (``cone_rad`` > 0, off by default): when the central ray hits no
 object (it hits only the support, or nothing), rays on two cones around it (half-angles
