@@ -28,7 +28,7 @@ COMMAND_MODULES = (
     "gaze_autonomy.recording.commands",  # import
     "gaze_autonomy.gaze.commands",  # gaze
     "gaze_autonomy.human.commands",  # generate, replay
-    "gaze_autonomy.evaluation.commands",  # stats
+    "gaze_autonomy.evaluation.commands",  # stats, evaluate
     "gaze_autonomy.autonomy.commands",  # execute
     "gaze_autonomy.recognition.commands",  # train, predict
     "gaze_autonomy.bench",  # bench

@@ -38,6 +38,10 @@ class OutputError(GazeAutonomyError):
     no permission, a read-only file system)."""
 
 
+class EvaluationError(GazeAutonomyError):
+    """An evaluation was asked to score or run what it cannot (shapes, classes, folds, reports)."""
+
+
 class ActivityError(ConfigError):
     """An activity description (the person's task script) is malformed."""
 

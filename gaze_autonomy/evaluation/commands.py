@@ -1,7 +1,9 @@
 """Subcommands of the evaluation area: ``stats`` (corpus statistics beside real recordings),
-``operator-stats`` (the closed-loop operator's eye movements beside the corpus's)."""
+``operator-stats`` (the closed-loop operator's eye movements beside the corpus's) and
+``evaluate`` (the paper's offline protocol)."""
 
 import json
+import shlex
 from pathlib import Path
 
 DEFAULT_SHARED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -140,3 +142,105 @@ def register(subparsers) -> None:
                    help="seconds of each run (default: the whole watched trial)")
     p.add_argument("--out", default="operator_stats.json", help="JSON file to write")
     p.set_defaults(func=_cmd_operator_stats)
+
+    e = subparsers.add_parser(
+        "evaluate",
+        help="the paper's offline evaluation: leave-one-subject-out folds, Table 2, Figures 4-8",
+        description="Leave-one-subject-out evaluation of the recogniser on the recording@1 "
+        "folders under DATA: Table 2 (intra- and inter-activity), Figure 5 (confusions), "
+        "Figure 6 (feature ablation), Figure 8 (latency with and without GOA/GOAS, Wilcoxon), "
+        "Figure 4 (window sweep), and segment metrics, observation ratio and earliness. Each "
+        "fold is written to REPORT/folds/ as it finishes; a rerun skips finished folds.",
+    )
+    e.add_argument("--data", required=True, help="folder of recording@1 trials")
+    e.add_argument("--out", required=True, help="report folder (report.json, report.md, PNGs)")
+    e.add_argument("--protocol", default="table2,latency",
+                   help="comma list of table2, latency, ablation, window, or 'all' "
+                   "(default table2,latency)")
+    e.add_argument("--train-activity", default=None,
+                   help="training activities, comma list of names or the paper's numbers 1-3 "
+                   "(default: 1,2 for Table 2; the first one for the sweeps)")
+    e.add_argument("--test-activity", default=None,
+                   help="test activities (default: 1,2,3 with the paper's training activities, "
+                   "else the training ones)")
+    e.add_argument("--folds", type=int, default=10,
+                   help="held-out subjects for Table 2 and latency (default 10: all)")
+    e.add_argument("--sweep-folds", type=int, default=None,
+                   help="held-out subjects for the ablation and window sweeps (default --folds)")
+    e.add_argument("--epochs", type=int, default=20, help="training epochs (default 20)")
+    e.add_argument("--features", default="all", help="'all' or e.g. HO,GOA,GOAS (default all)")
+    e.add_argument("--window", type=int, default=75, help="window length in steps (default 75)")
+    e.add_argument("--windows", default=None,
+                   help="window sweep lengths, comma list (default 5,10,...,120)")
+    e.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    e.add_argument("--processes", type=int, default=2,
+                   help="worker processes, one torch thread each (default 2)")
+    e.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run folds as Ray tasks: a cluster address, 'auto', or 'local'")
+    e.add_argument("--cache", default=None,
+                   help="feature cache folder (default REPORT/.cache)")
+    e.add_argument("--report-only", action="store_true",
+                   help="rebuild the report from finished folds without running any")
+    e.add_argument("--quiet", action="store_true", help="no progress bars")
+    e.set_defaults(func=_cmd_evaluate)
+
+
+def run_evaluate(args) -> dict:
+    """``gaze-autonomy evaluate`` on parsed arguments: runs the missing folds, writes the report."""
+    from gaze_autonomy.evaluation.offline import (
+        PROTOCOLS,
+        WINDOW_SWEEP,
+        ProtocolConfig,
+        evaluate,
+    )
+    from gaze_autonomy.features.config import parse_features
+
+    protocols = PROTOCOLS if args.protocol == "all" else tuple(
+        p.strip() for p in args.protocol.split(",") if p.strip())
+    config = ProtocolConfig(
+        protocols=protocols,
+        train_activities=tuple(args.train_activity.split(",")) if args.train_activity else None,
+        test_activities=tuple(args.test_activity.split(",")) if args.test_activity else None,
+        folds=args.folds,
+        sweep_folds=args.sweep_folds,
+        features=parse_features(args.features),
+        window_steps=args.window,
+        windows=tuple(int(w) for w in args.windows.split(",")) if args.windows else WINDOW_SWEEP,
+        epochs=args.epochs,
+        seed=args.seed,
+    )
+    command = "gaze-autonomy evaluate " + shlex.join(_evaluate_argv(args))
+    return evaluate(
+        Path(args.data), Path(args.out), config,
+        processes=args.processes, ray_address=args.ray,
+        cache_dir=Path(args.cache) if args.cache else None,
+        run=not args.report_only, progress=not args.quiet, command=command,
+    )
+
+
+def _evaluate_argv(args) -> list[str]:
+    """The options that decide the results, as a command line (for the report to quote)."""
+    argv = ["--data", str(args.data), "--out", str(args.out), "--protocol", args.protocol]
+    for flag, value in (("--train-activity", args.train_activity),
+                        ("--test-activity", args.test_activity),
+                        ("--folds", args.folds), ("--sweep-folds", args.sweep_folds),
+                        ("--epochs", args.epochs), ("--features", args.features),
+                        ("--window", args.window), ("--windows", args.windows),
+                        ("--seed", args.seed)):
+        if value is not None:
+            argv += [flag, str(value)]
+    return argv
+
+
+def _cmd_evaluate(args) -> int:
+    report = run_evaluate(args)
+    acc = report.get("accuracy")
+    print(f"{report['folds_done']} of {report['folds_planned']} folds done; report in "
+          f"{Path(args.out) / 'report.md'}")
+    if acc:
+        print(f"Activity 1 -> 1: accuracy verb {100 * acc['verb']:.1f} %, target "
+              f"{100 * acc['target']:.1f} % (paper 77 %, 83 %)")
+    for key, c in report.get("table2", {}).items():
+        print(f"  {key}: weighted F1 verb {100 * c['verb']['f1_weighted']:.1f} %, target "
+              f"{100 * c['target']['f1_weighted']:.1f} % ({len(c['folds'])} folds)")
+    return 0
