@@ -62,6 +62,14 @@ def test_table2_trains_two_activities_and_tests_each_model_on_all_three():
         assert s.features == ALL_FEATURES and s.window_steps == 75 and s.epochs == 20
 
 
+def test_figure_8_folds_run_right_after_table_2s_first_activity():
+    plan = plan_folds(ProtocolConfig(protocols=("table2", "latency"), folds=1), _data())
+    assert [(s.train_activity, s.features) for _, s in plan] == [
+        ("powdered_drink", ALL_FEATURES), ("powdered_drink", NO_GOA_FEATURES),
+        ("instant_coffee", ALL_FEATURES),
+    ]
+
+
 def test_folds_shared_by_protocols_run_once_testing_the_union():
     cfg = ProtocolConfig(protocols=("table2", "latency", "ablation", "window"), folds=1,
                          windows=(5, 75))

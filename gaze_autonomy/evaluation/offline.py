@@ -139,6 +139,16 @@ class FoldSpec:
         d["features"] = features_tag(self.features)
         return d
 
+    def configs(self):
+        """The (FeatureConfig, TrainConfig) this fold trains with."""
+        from gaze_autonomy.features.config import FeatureConfig
+        from gaze_autonomy.recognition.training import TrainConfig
+
+        return (
+            FeatureConfig(features=self.features, window_steps=self.window_steps),
+            TrainConfig(epochs=self.epochs, seed=self.seed, threads=1),
+        )
+
     def folder(self) -> str:
         return f"{self.train_activity}/{features_tag(self.features)}-w{self.window_steps}"
 
@@ -192,7 +202,13 @@ def test_fingerprint(data: list[TrialInfo], activity: str, subject: str) -> str:
 
 
 def fold_key(spec: FoldSpec, data: list[TrialInfo]) -> str:
-    blob = json.dumps([spec.training_key(), train_fingerprint(data, spec)], sort_keys=True)
+    """Hash of the fold's training spec, its full feature and training configs, its data."""
+    feature_config, train_config = spec.configs()
+    blob = json.dumps(
+        [spec.training_key(), feature_config.to_json(), asdict(train_config),
+         train_fingerprint(data, spec)],
+        sort_keys=True,
+    )
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
 
 
@@ -280,8 +296,7 @@ def _resolved(cfg: ProtocolConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
 def plan_folds(cfg: ProtocolConfig, data: list[TrialInfo]) -> list[tuple[str, FoldSpec]]:
     """(protocol, fold) pairs in running order; a fold shared by protocols appears once.
 
-    Order: Table 2's folds, then latency's, then the ablation, then the window sweep, each
-    held-out subject in turn, so that what finishes first is a whole protocol.
+    Each condition runs its held-out subjects in turn, so that what finishes first is whole.
     """
     cfg.validate()
     train_acts, test_acts = _resolved(cfg)
@@ -320,11 +335,15 @@ def plan_folds(cfg: ProtocolConfig, data: list[TrialInfo]) -> list[tuple[str, Fo
             )
 
     sweep_folds = cfg.sweep_folds or cfg.folds
-    for protocol in PROTOCOLS:
+    # Running order: Table 2's first training activity, then latency's other feature set
+    # (so Figure 8 is whole next), then Table 2's other training activities, then the sweeps.
+    steps = [("table2", train_acts[:1]), ("latency", ()), ("table2", train_acts[1:]),
+             ("ablation", ()), ("window", ())]
+    for protocol, acts in steps:
         if protocol not in cfg.protocols:
             continue
         if protocol == "table2":
-            for a in train_acts:
+            for a in acts:
                 add(protocol, a, test_acts, cfg.features, cfg.window_steps, cfg.folds)
         elif protocol == "latency":
             for features in (cfg.features, NO_GOA_FEATURES):
@@ -450,15 +469,13 @@ def run_fold(
     import torch
 
     from gaze_autonomy.evaluation.report import quick_fold_metrics
-    from gaze_autonomy.features.config import FeatureConfig
     from gaze_autonomy.features.dataset import load_trials, windows
-    from gaze_autonomy.recognition.training import TrainConfig, train
+    from gaze_autonomy.recognition.training import train
     from gaze_autonomy.recording.io import read_recording
 
     torch.set_num_threads(1)
     start = time.perf_counter()
-    feature_config = FeatureConfig(features=spec.features, window_steps=spec.window_steps)
-    train_config = TrainConfig(epochs=spec.epochs, seed=spec.seed, threads=1)
+    feature_config, train_config = spec.configs()
     trials = load_trials(
         Path(data_dir),
         [spec.train_activity],
@@ -664,10 +681,12 @@ def evaluate(
     run: bool = True,
     progress: bool = True,
     command: str = "",
+    report_every_s: float = 300.0,
 ) -> dict:
     """Runs the folds still missing (``run``) and writes the report; returns the report dict.
 
-    The report is rewritten after every finished fold, so it always shows what is done.
+    While folds run, the report is rewritten when a fold finishes at least ``report_every_s``
+    after the last rewrite (drawing the figures takes seconds), and always at the end.
     """
     from gaze_autonomy.evaluation.report import build_report, write_report
 
@@ -679,7 +698,14 @@ def evaluate(
     plan = [spec for _, spec in plan_folds(config, data)]
     train, test = _resolved(config)
 
-    def rebuild(*_):
+    last_written = [time.monotonic()]
+
+    def rebuild_now_and_then(*_):
+        if time.monotonic() - last_written[0] >= report_every_s:
+            rebuild()
+
+    def rebuild():
+        last_written[0] = time.monotonic()
         paths = [p for p in (fold_path(report_dir, s, data) for s in plan) if p.is_file()]
         report = build_report(
             report_dir,
@@ -705,6 +731,6 @@ def evaluate(
             ray_address,
             cache_dir if cache_dir is not None else report_dir / ".cache",
             progress,
-            on_result=rebuild,
+            on_result=rebuild_now_and_then,
         )
     return rebuild()
