@@ -85,6 +85,16 @@ def test_latency_never_reaches_into_an_earlier_primitive_of_the_same_class():
     assert primitive_latency(truth, pred, 3, 7) == (1.0, -1)
 
 
+def test_an_early_prediction_counts_from_the_previous_primitive_at_most():
+    # Primitives 2:4 (class 1), 4:6 (class 2), 6:9 (class 0); the prediction says 0 all along.
+    truth = np.array([NONE, NONE, 1, 1, 2, 2, 0, 0, 0])
+    pred = np.zeros(9, int)
+    lat = primitive_latencies(truth, pred, [2, 4, 6], [4, 6, 9])
+    # The last one: right since step 0 unbounded, but bounded by the previous start (4): -2.
+    assert lat.latency_steps[2] == -2
+    assert primitive_latency(truth, pred, 6, 9) == (1.0, -6)
+
+
 def test_latency_after_the_start_and_the_75_percent_rule():
     truth = np.array([NONE, 2, 2, 2, 2, NONE, 3, 3, 3, 3, 3])
     pred = np.array([0, 0, 2, 2, 2, 0, 0, 3, 3, 3, 3])
@@ -151,7 +161,7 @@ def test_reach_earliness_before_onset_before_arrival_and_too_late():
     # dt 0.1 s. Reach 1: steps 5-9, onset 0.55 s, arrival 1.0 s: the last step before the
     # arrival (9) is right, right since step 3 (0.3 s): before the onset by 250 ms and the
     # arrival by 700 ms. Reach 2: steps 15-19, never right.
-    e = reach_earliness(truth, pred, 0.0, 0.1, [(5, 0.55, 1.0), (15, 1.55, 2.0)])
+    e = reach_earliness(truth, pred, 0.0, 0.1, [(5, 0.55, 1.0, 0), (15, 1.55, 2.0, 5)])
     np.testing.assert_array_equal(e.before_arrival, [True, False])
     np.testing.assert_array_equal(e.before_onset, [True, False])
     s = e.summary()

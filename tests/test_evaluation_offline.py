@@ -29,8 +29,10 @@ from gaze_autonomy.evaluation.offline import (
 )
 
 
-def _data(subjects=("s01", "s02", "s03"), activities=("powdered_drink", "instant_coffee",
-                                                       "cleaning_sponge")):
+def _data(
+    subjects=("s01", "s02", "s03"),
+    activities=("powdered_drink", "instant_coffee", "cleaning_sponge"),
+):
     return [TrialInfo(Path(f"/x/{s}_{a}"), s, a, f"{s}{a}") for s in subjects for a in activities]
 
 
@@ -54,8 +56,10 @@ def test_held_out_subjects_spread_over_the_sorted_subjects():
 def test_table2_trains_two_activities_and_tests_each_model_on_all_three():
     plan = plan_folds(ProtocolConfig(protocols=("table2",), folds=2), _data())
     assert [(p, s.train_activity, s.test_subject) for p, s in plan] == [
-        ("table2", "powdered_drink", "s01"), ("table2", "powdered_drink", "s02"),
-        ("table2", "instant_coffee", "s01"), ("table2", "instant_coffee", "s02"),
+        ("table2", "powdered_drink", "s01"),
+        ("table2", "powdered_drink", "s02"),
+        ("table2", "instant_coffee", "s01"),
+        ("table2", "instant_coffee", "s02"),
     ]
     for _, s in plan:
         assert s.test_activities == ("powdered_drink", "instant_coffee", "cleaning_sponge")
@@ -65,19 +69,26 @@ def test_table2_trains_two_activities_and_tests_each_model_on_all_three():
 def test_figure_8_folds_run_right_after_table_2s_first_activity():
     plan = plan_folds(ProtocolConfig(protocols=("table2", "latency"), folds=1), _data())
     assert [(s.train_activity, s.features) for _, s in plan] == [
-        ("powdered_drink", ALL_FEATURES), ("powdered_drink", NO_GOA_FEATURES),
+        ("powdered_drink", ALL_FEATURES),
+        ("powdered_drink", NO_GOA_FEATURES),
         ("instant_coffee", ALL_FEATURES),
     ]
 
 
 def test_folds_shared_by_protocols_run_once_testing_the_union():
-    cfg = ProtocolConfig(protocols=("table2", "latency", "ablation", "window"), folds=1,
-                         windows=(5, 75))
+    cfg = ProtocolConfig(
+        protocols=("table2", "latency", "ablation", "window"), folds=1, windows=(5, 75)
+    )
     plan = plan_folds(cfg, _data())
     keys = [json.dumps(s.training_key(), sort_keys=True) for _, s in plan]
     assert len(keys) == len(set(keys))
-    act1_all = [s for _, s in plan if s.train_activity == "powdered_drink"
-                and s.features == ALL_FEATURES and s.window_steps == 75]
+    act1_all = [
+        s
+        for _, s in plan
+        if s.train_activity == "powdered_drink"
+        and s.features == ALL_FEATURES
+        and s.window_steps == 75
+    ]
     assert len(act1_all) == 1 and len(act1_all[0].test_activities) == 3
     # table2 (2 models), latency adds HO+GO, ablation adds 4 more sets, window adds w = 5.
     assert len(plan) == 2 + 1 + 4 + 1
@@ -102,11 +113,15 @@ def test_a_fold_is_done_only_with_every_test_activity_on_the_current_data(tmp_pa
     assert path.parent.name == "HO+GO+GOA+GOAS-w75" and path.name.startswith("s01-")
     from gaze_autonomy.evaluation.offline import test_fingerprint
 
-    result = {"tests": {"powdered_drink": {
-        "data_fingerprint": test_fingerprint(data, "powdered_drink", "s01")}}}
+    result = {
+        "tests": {
+            "powdered_drink": {"data_fingerprint": test_fingerprint(data, "powdered_drink", "s01")}
+        }
+    }
     assert fold_done(result, spec, data)
-    assert not fold_done(result, FoldSpec("powdered_drink", "s01",
-                                          test_activities=("instant_coffee",)), data)
+    assert not fold_done(
+        result, FoldSpec("powdered_drink", "s01", test_activities=("instant_coffee",)), data
+    )
     changed = [TrialInfo(t.folder, t.subject, t.activity, t.fingerprint + "!") for t in data]
     assert not fold_done(result, spec, changed)
     # Another training set (one trial changed) is another fold file.
@@ -121,20 +136,40 @@ def tiny_corpus(tmp_path_factory) -> Path:
     from gaze_autonomy.human.generator import generate_corpus
 
     out = tmp_path_factory.mktemp("corpus")
-    generate_corpus(out, subjects=3, trials=1, activities=["powdered_drink", "instant_coffee"],
-                    seed=0, processes=1, truth=False, progress=False)
+    generate_corpus(
+        out,
+        subjects=3,
+        trials=1,
+        activities=["powdered_drink", "instant_coffee"],
+        seed=0,
+        processes=1,
+        truth=False,
+        progress=False,
+    )
     return out
 
 
-TINY = dict(protocols=("table2", "latency"), train_activities=("1",), test_activities=("1", "2"),
-            folds=2, epochs=1)
+TINY = dict(
+    protocols=("table2", "latency"),
+    train_activities=("1",),
+    test_activities=("1", "2"),
+    folds=2,
+    epochs=1,
+)
 
 
 def test_evaluate_end_to_end_writes_the_report_and_a_rerun_skips_finished_folds(
-        tiny_corpus, tmp_path):
+    tiny_corpus, tmp_path
+):
     report_dir = tmp_path / "report"
-    report = evaluate(tiny_corpus, report_dir, ProtocolConfig(**TINY), processes=1,
-                      progress=False, command="gaze-autonomy evaluate ...")
+    report = evaluate(
+        tiny_corpus,
+        report_dir,
+        ProtocolConfig(**TINY),
+        processes=1,
+        progress=False,
+        command="gaze-autonomy evaluate ...",
+    )
     # Two held-out subjects, all features and HO+GO: four folds.
     assert report["folds_done"] == 4 and report["folds_planned"] == 4
     folds = sorted((report_dir / "folds").rglob("*.json"))
@@ -162,22 +197,36 @@ def test_evaluate_end_to_end_writes_the_report_and_a_rerun_skips_finished_folds(
     assert fold["fold_s"] > 0 and fold["train"]["train_windows_per_s"] > 0
 
     stamps = {p: p.stat().st_mtime_ns for p in folds}
-    done = run_folds([s for _, s in plan_folds(ProtocolConfig(**TINY), scan_data(tiny_corpus))],
-                     tiny_corpus, report_dir, scan_data(tiny_corpus), processes=1, progress=False)
+    done = run_folds(
+        [s for _, s in plan_folds(ProtocolConfig(**TINY), scan_data(tiny_corpus))],
+        tiny_corpus,
+        report_dir,
+        scan_data(tiny_corpus),
+        processes=1,
+        progress=False,
+    )
     assert len(done.skipped) == 4 and not done.ran
     assert {p: p.stat().st_mtime_ns for p in folds} == stamps
 
 
 def test_folds_run_as_ray_tasks_on_a_local_ray(tiny_corpus, tmp_path):
     ray = pytest.importorskip("ray")
-    cfg = ProtocolConfig(protocols=("table2",), train_activities=("1",), test_activities=("1",),
-                         folds=2, epochs=1)
+    cfg = ProtocolConfig(
+        protocols=("table2",), train_activities=("1",), test_activities=("1",), folds=2, epochs=1
+    )
     data = scan_data(tiny_corpus)
     specs = [s for _, s in plan_folds(cfg, data)]
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        done = run_folds(specs, tiny_corpus, tmp_path, data, ray_address="auto",
-                         cache_dir=tmp_path / "cache", progress=False)
+        done = run_folds(
+            specs,
+            tiny_corpus,
+            tmp_path,
+            data,
+            ray_address="auto",
+            cache_dir=tmp_path / "cache",
+            progress=False,
+        )
     finally:
         ray.shutdown()
     assert len(done.ran) == 2

@@ -120,8 +120,11 @@ def register(subparsers) -> None:
     )
     p.add_argument("dir", metavar="DIR", help="a corpus folder (or one recording folder)")
     p.add_argument("--out", default="stats.json", help="JSON file to write (default stats.json)")
-    p.add_argument("--real", default=str(DEFAULT_SHARED_DIR),
-                   help="folder of real recordings (default: ../shared/data of the checkout)")
+    p.add_argument(
+        "--real",
+        default=str(DEFAULT_SHARED_DIR),
+        help="folder of real recordings (default: ../shared/data of the checkout)",
+    )
     p.add_argument("--no-real", action="store_true", help="leave the real recordings out")
     p.set_defaults(func=_cmd_stats)
 
@@ -154,33 +157,60 @@ def register(subparsers) -> None:
     )
     e.add_argument("--data", required=True, help="folder of recording@1 trials")
     e.add_argument("--out", required=True, help="report folder (report.json, report.md, PNGs)")
-    e.add_argument("--protocol", default="table2,latency",
-                   help="comma list of table2, latency, ablation, window, or 'all' "
-                   "(default table2,latency)")
-    e.add_argument("--train-activity", default=None,
-                   help="training activities, comma list of names or the paper's numbers 1-3 "
-                   "(default: 1,2 for Table 2; the first one for the sweeps)")
-    e.add_argument("--test-activity", default=None,
-                   help="test activities (default: 1,2,3 with the paper's training activities, "
-                   "else the training ones)")
-    e.add_argument("--folds", type=int, default=10,
-                   help="held-out subjects for Table 2 and latency (default 10: all)")
-    e.add_argument("--sweep-folds", type=int, default=None,
-                   help="held-out subjects for the ablation and window sweeps (default --folds)")
+    e.add_argument(
+        "--protocol",
+        default="table2,latency",
+        help="comma list of table2, latency, ablation, window, or 'all' (default table2,latency)",
+    )
+    e.add_argument(
+        "--train-activity",
+        default=None,
+        help="training activities, comma list of names or the paper's numbers 1-3 "
+        "(default: 1,2 for Table 2; the first one for the sweeps)",
+    )
+    e.add_argument(
+        "--test-activity",
+        default=None,
+        help="test activities (default: 1,2,3 with the paper's training activities, "
+        "else the training ones)",
+    )
+    e.add_argument(
+        "--folds",
+        type=int,
+        default=10,
+        help="held-out subjects for Table 2 and latency (default 10: all)",
+    )
+    e.add_argument(
+        "--sweep-folds",
+        type=int,
+        default=None,
+        help="held-out subjects for the ablation and window sweeps (default --folds)",
+    )
     e.add_argument("--epochs", type=int, default=20, help="training epochs (default 20)")
     e.add_argument("--features", default="all", help="'all' or e.g. HO,GOA,GOAS (default all)")
     e.add_argument("--window", type=int, default=75, help="window length in steps (default 75)")
-    e.add_argument("--windows", default=None,
-                   help="window sweep lengths, comma list (default 5,10,...,120)")
+    e.add_argument(
+        "--windows", default=None, help="window sweep lengths, comma list (default 5,10,...,120)"
+    )
     e.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
-    e.add_argument("--processes", type=int, default=2,
-                   help="worker processes, one torch thread each (default 2)")
-    e.add_argument("--ray", default=None, metavar="ADDRESS",
-                   help="run folds as Ray tasks: a cluster address, 'auto', or 'local'")
-    e.add_argument("--cache", default=None,
-                   help="feature cache folder (default REPORT/.cache)")
-    e.add_argument("--report-only", action="store_true",
-                   help="rebuild the report from finished folds without running any")
+    e.add_argument(
+        "--processes",
+        type=int,
+        default=2,
+        help="worker processes, one torch thread each (default 2)",
+    )
+    e.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run folds as Ray tasks: a cluster address, 'auto', or 'local'",
+    )
+    e.add_argument("--cache", default=None, help="feature cache folder (default REPORT/.cache)")
+    e.add_argument(
+        "--report-only",
+        action="store_true",
+        help="rebuild the report from finished folds without running any",
+    )
     e.add_argument("--quiet", action="store_true", help="no progress bars")
     e.set_defaults(func=_cmd_evaluate)
 
@@ -195,8 +225,11 @@ def run_evaluate(args) -> dict:
     )
     from gaze_autonomy.features.config import parse_features
 
-    protocols = PROTOCOLS if args.protocol == "all" else tuple(
-        p.strip() for p in args.protocol.split(",") if p.strip())
+    protocols = (
+        PROTOCOLS
+        if args.protocol == "all"
+        else tuple(p.strip() for p in args.protocol.split(",") if p.strip())
+    )
     config = ProtocolConfig(
         protocols=protocols,
         train_activities=tuple(args.train_activity.split(",")) if args.train_activity else None,
@@ -211,22 +244,32 @@ def run_evaluate(args) -> dict:
     )
     command = "gaze-autonomy evaluate " + shlex.join(_evaluate_argv(args))
     return evaluate(
-        Path(args.data), Path(args.out), config,
-        processes=args.processes, ray_address=args.ray,
+        Path(args.data),
+        Path(args.out),
+        config,
+        processes=args.processes,
+        ray_address=args.ray,
         cache_dir=Path(args.cache) if args.cache else None,
-        run=not args.report_only, progress=not args.quiet, command=command,
+        run=not args.report_only,
+        progress=not args.quiet,
+        command=command,
     )
 
 
 def _evaluate_argv(args) -> list[str]:
     """The options that decide the results, as a command line (for the report to quote)."""
     argv = ["--data", str(args.data), "--out", str(args.out), "--protocol", args.protocol]
-    for flag, value in (("--train-activity", args.train_activity),
-                        ("--test-activity", args.test_activity),
-                        ("--folds", args.folds), ("--sweep-folds", args.sweep_folds),
-                        ("--epochs", args.epochs), ("--features", args.features),
-                        ("--window", args.window), ("--windows", args.windows),
-                        ("--seed", args.seed)):
+    for flag, value in (
+        ("--train-activity", args.train_activity),
+        ("--test-activity", args.test_activity),
+        ("--folds", args.folds),
+        ("--sweep-folds", args.sweep_folds),
+        ("--epochs", args.epochs),
+        ("--features", args.features),
+        ("--window", args.window),
+        ("--windows", args.windows),
+        ("--seed", args.seed),
+    ):
         if value is not None:
             argv += [flag, str(value)]
     return argv
@@ -235,12 +278,18 @@ def _evaluate_argv(args) -> list[str]:
 def _cmd_evaluate(args) -> int:
     report = run_evaluate(args)
     acc = report.get("accuracy")
-    print(f"{report['folds_done']} of {report['folds_planned']} folds done; report in "
-          f"{Path(args.out) / 'report.md'}")
+    print(
+        f"{report['folds_done']} of {report['folds_planned']} folds done; report in "
+        f"{Path(args.out) / 'report.md'}"
+    )
     if acc:
-        print(f"Activity 1 -> 1: accuracy verb {100 * acc['verb']:.1f} %, target "
-              f"{100 * acc['target']:.1f} % (paper 77 %, 83 %)")
+        print(
+            f"Activity 1 -> 1: accuracy verb {100 * acc['verb']:.1f} %, target "
+            f"{100 * acc['target']:.1f} % (paper 77 %, 83 %)"
+        )
     for key, c in report.get("table2", {}).items():
-        print(f"  {key}: weighted F1 verb {100 * c['verb']['f1_weighted']:.1f} %, target "
-              f"{100 * c['target']['f1_weighted']:.1f} % ({len(c['folds'])} folds)")
+        print(
+            f"  {key}: weighted F1 verb {100 * c['verb']['f1_weighted']:.1f} %, target "
+            f"{100 * c['target']['f1_weighted']:.1f} % ({len(c['folds'])} folds)"
+        )
     return 0

@@ -80,7 +80,9 @@ LITERATURE = {
     "blink_rate_per_min": {"range": [10.0, 20.0], "source": "~10/min lab, 15-20/min general"},
     "valid_fraction": {"range": [0.971, 0.987], "source": "MacInnes et al. 2018"},
     "saccade_peak_velocity_deg_s": {
-        "model": "600 * (1 - exp(-A / 6 deg))", "source": "main sequence (FACTS.md)"},
+        "model": "600 * (1 - exp(-A / 6 deg))",
+        "source": "main sequence (FACTS.md)",
+    },
     "saccade_duration_s": {"model": "0.0022 * A + 0.021", "source": "main sequence (FACTS.md)"},
 }
 
@@ -97,8 +99,13 @@ def _distribution(x: np.ndarray) -> dict:
     if len(x) == 0:
         return {"n": 0, "mean": None, "median": None, "p10": None, "p90": None}
     p10, median, p90 = np.percentile(x, [10, 50, 90])
-    return {"n": int(len(x)), "mean": float(x.mean()), "median": float(median),
-            "p10": float(p10), "p90": float(p90)}
+    return {
+        "n": int(len(x)),
+        "mean": float(x.mean()),
+        "median": float(median),
+        "p10": float(p10),
+        "p90": float(p90),
+    }
 
 
 def event_summary(events: list[EyeMovementEvents], config: IVTConfig) -> dict:
@@ -115,14 +122,16 @@ def event_summary(events: list[EyeMovementEvents], config: IVTConfig) -> dict:
     for lo, hi in zip(MAIN_SEQUENCE_BINS_DEG[:-1], MAIN_SEQUENCE_BINS_DEG[1:], strict=True):
         m = (amplitude >= lo) & (amplitude < hi)
         centre = math.sqrt(lo * hi)
-        bins.append({
-            "amplitude_deg": [lo, hi],
-            "n": int(m.sum()),
-            "peak_velocity_median_deg_s": float(np.median(peak[m])) if m.any() else None,
-            "literature_peak_velocity_deg_s": float(main_sequence_peak_velocity_deg_s(centre)),
-            "duration_median_s": float(np.median(duration[m])) if m.any() else None,
-            "literature_duration_s": 0.0022 * centre + 0.021,
-        })
+        bins.append(
+            {
+                "amplitude_deg": [lo, hi],
+                "n": int(m.sum()),
+                "peak_velocity_median_deg_s": float(np.median(peak[m])) if m.any() else None,
+                "literature_peak_velocity_deg_s": float(main_sequence_peak_velocity_deg_s(centre)),
+                "duration_median_s": float(np.median(duration[m])) if m.any() else None,
+                "literature_duration_s": 0.0022 * centre + 0.021,
+            }
+        )
     return {
         "detector": {"velocity_threshold_deg_s": config.velocity_threshold_deg_s},
         "recorded_s": recorded_s,
@@ -272,13 +281,18 @@ def corpus_statistics(
         "corpus": str(corpus_dir),
         "recordings": len(folders),
         "eye_movements": event_summary(events, config),
-        "gaze_lead_s": {**_distribution(np.array(leads)), "reaches_without_fixation":
-                        missing_leads, "window_s": GAZE_LEAD_WINDOW_S},
+        "gaze_lead_s": {
+            **_distribution(np.array(leads)),
+            "reaches_without_fixation": missing_leads,
+            "window_s": GAZE_LEAD_WINDOW_S,
+        },
         "activities": activities,
         "skipped_gaze_objects": skipped,
-        "_histograms": {"fixation_duration_s": _concat(fixation_durations),
-                        "saccade_amplitude_deg": _concat(saccade_amplitudes),
-                        "gaze_lead_s": np.array(leads)},
+        "_histograms": {
+            "fixation_duration_s": _concat(fixation_durations),
+            "saccade_amplitude_deg": _concat(saccade_amplitudes),
+            "gaze_lead_s": np.array(leads),
+        },
     }
 
 
@@ -302,7 +316,8 @@ def _vendor_summary(stream: GazeStream, ev: EyeMovementEvents) -> dict | None:
         "saccade_amplitude_deg": _distribution(v.saccade_amplitude_deg),
         "blinks": len(v.blinks_s),
         "sample_agreement": float(np.mean(theirs[both] == ours[both]))
-        if has_both_kinds and both.any() else None,
+        if has_both_kinds and both.any()
+        else None,
     }
 
 
@@ -319,8 +334,10 @@ def real_data_statistics(shared_dir: Path) -> dict:
             "head_mounted": stream.head_mounted,
             "eye_movements": event_summary([ev], config),
             "vendor": _vendor_summary(stream, ev),
-            "_histograms": {"fixation_duration_s": ev.fixations["duration_s"],
-                            "saccade_amplitude_deg": ev.saccades["amplitude_deg"]},
+            "_histograms": {
+                "fixation_duration_s": ev.fixations["duration_s"],
+                "saccade_amplitude_deg": ev.saccades["amplitude_deg"],
+            },
         }
     return out
 
@@ -356,8 +373,12 @@ def _fmt(x, spec: str, scale: float = 1.0) -> str:
 def format_stats_table(stats: dict) -> str:
     """A one-screen table: synthetic corpus beside each real recording and the literature."""
     columns = [("synthetic", stats["synthetic"]["eye_movements"], None)]
-    short = {"pupil_cloud_export": "PupilCloud", "tobii_glasses3": "TobiiG3",
-             "pupil_neon_native": "Neon", "eyelink_example_eyelink_events": "EyeLink"}
+    short = {
+        "pupil_cloud_export": "PupilCloud",
+        "tobii_glasses3": "TobiiG3",
+        "pupil_neon_native": "Neon",
+        "eyelink_example_eyelink_events": "EyeLink",
+    }
     for name, r in stats["real"].items():
         if name in short:
             columns.append((short[name], r["eye_movements"], r["vendor"]))
@@ -367,32 +388,52 @@ def format_stats_table(stats: dict) -> str:
         return f"{label:<26}" + "".join(f"{c:>11}" for c in cells) + f"  {literature}"
 
     lines = [f"{'':<26}" + "".join(f"{c[0]:>11}" for c in columns) + "  literature"]
-    lines.append(row("detector threshold deg/s", lambda e: e["detector"][
-        "velocity_threshold_deg_s"], ".0f"))
+    lines.append(
+        row("detector threshold deg/s", lambda e: e["detector"]["velocity_threshold_deg_s"], ".0f")
+    )
     lines.append(row("rate Hz", lambda e: e["rate_hz"], ".0f"))
     lines.append(row("recorded s", lambda e: e["recorded_s"], ".1f"))
-    lines.append(row("valid samples %", lambda e: e["valid_fraction"], ".1f", 100,
-                     "97.1-98.7 (MacInnes 2018)"))
+    lines.append(
+        row(
+            "valid samples %",
+            lambda e: e["valid_fraction"],
+            ".1f",
+            100,
+            "97.1-98.7 (MacInnes 2018)",
+        )
+    )
     lines.append(row("fixations", lambda e: e["fixations"], "d"))
-    lines.append(row("fixation mean s", lambda e: e["fixation_duration_s"]["mean"], ".3f",
-                     literature="~0.47 in tasks (Land 1999)"))
+    lines.append(
+        row(
+            "fixation mean s",
+            lambda e: e["fixation_duration_s"]["mean"],
+            ".3f",
+            literature="~0.47 in tasks (Land 1999)",
+        )
+    )
     lines.append(row("fixation median s", lambda e: e["fixation_duration_s"]["median"], ".3f"))
     lines.append(row("saccades", lambda e: e["saccades"], "d"))
-    lines.append(row("saccade amp. median deg", lambda e: e["saccade_amplitude_deg"]["median"],
-                     ".2f"))
+    lines.append(
+        row("saccade amp. median deg", lambda e: e["saccade_amplitude_deg"]["median"], ".2f")
+    )
     for b in range(len(MAIN_SEQUENCE_BINS_DEG) - 1):
         lo, hi = MAIN_SEQUENCE_BINS_DEG[b], MAIN_SEQUENCE_BINS_DEG[b + 1]
         lit = columns[0][1]["main_sequence"][b]["literature_peak_velocity_deg_s"]
-        lines.append(row(f"peak vel. {lo:g}-{hi:g} deg, deg/s",
-                         lambda e, b=b: e["main_sequence"][b]["peak_velocity_median_deg_s"],
-                         ".0f", literature=f"{lit:.0f} (main sequence)"))
-    lines.append(row("blinks / min", lambda e: e["blink_rate_per_min"], ".1f",
-                     literature="10-20"))
-    vendor_cells = ["" if v is None else f"{v['fixations']}/{v['saccades']}"
-                    for _, _, v in columns]
+        lines.append(
+            row(
+                f"peak vel. {lo:g}-{hi:g} deg, deg/s",
+                lambda e, b=b: e["main_sequence"][b]["peak_velocity_median_deg_s"],
+                ".0f",
+                literature=f"{lit:.0f} (main sequence)",
+            )
+        )
+    lines.append(row("blinks / min", lambda e: e["blink_rate_per_min"], ".1f", literature="10-20"))
+    vendor_cells = ["" if v is None else f"{v['fixations']}/{v['saccades']}" for _, _, v in columns]
     lines.append(f"{'vendor fixations/saccades':<26}" + "".join(f"{c:>11}" for c in vendor_cells))
-    agree = ["" if v is None or v["sample_agreement"] is None
-             else f"{100 * v['sample_agreement']:.1f}%" for _, _, v in columns]
+    agree = [
+        "" if v is None or v["sample_agreement"] is None else f"{100 * v['sample_agreement']:.1f}%"
+        for _, _, v in columns
+    ]
     lines.append(f"{'agreement with vendor':<26}" + "".join(f"{c:>11}" for c in agree))
     if not stats["real"]:
         lines.append("(no real recordings: pass --real DIR, the shared real-data folder)")
@@ -405,13 +446,19 @@ def format_stats_table(stats: dict) -> str:
     )
     paper = stats["paper_activity_1"]
     lines.append("")
-    lines.append(f"{'activity':<16}{'steps':>8}{'labelled':>9}  verbs reach/move/set_down/"
-                 "manipulate %  |  targets Obj1/Obj2/Obj3/support %")
+    lines.append(
+        f"{'activity':<16}{'steps':>8}{'labelled':>9}  verbs reach/move/set_down/"
+        "manipulate %  |  targets Obj1/Obj2/Obj3/support %"
+    )
     for name, a in stats["synthetic"]["activities"].items():
-        lines.append(_proportion_line(name, a["steps"], a["labelled_steps"], a["verbs"],
-                                      a["targets"]))
-    lines.append(_proportion_line("paper Act. 1", paper["steps"], paper["steps"],
-                                  paper["verbs"], paper["targets"]))
+        lines.append(
+            _proportion_line(name, a["steps"], a["labelled_steps"], a["verbs"], a["targets"])
+        )
+    lines.append(
+        _proportion_line(
+            "paper Act. 1", paper["steps"], paper["steps"], paper["verbs"], paper["targets"]
+        )
+    )
     return "\n".join(lines)
 
 
@@ -419,8 +466,10 @@ def _proportion_line(name, steps, labelled, verbs, targets) -> str:
     def pct(d, keys):
         return "/".join("-" if d is None else f"{100 * d.get(k, 0.0):.0f}" for k in keys)
 
-    return (f"{name:<16}{steps:>8}{labelled:>9}  {pct(verbs, VERBS):<33}|  "
-            f"{pct(targets, PAPER_TARGET_CLASSES)}")
+    return (
+        f"{name:<16}{steps:>8}{labelled:>9}  {pct(verbs, VERBS):<33}|  "
+        f"{pct(targets, PAPER_TARGET_CLASSES)}"
+    )
 
 
 def write_histograms(stats: dict, path: Path) -> Path:
@@ -435,22 +484,34 @@ def write_histograms(stats: dict, path: Path) -> Path:
     from gaze_autonomy.io_atomic import write_bytes_atomic
 
     sources = [("synthetic", stats["synthetic"]["_histograms"])]
-    sources += [(r["tracker"], r["_histograms"]) for r in stats["real"].values()
-                if len(r["_histograms"]["fixation_duration_s"]) >= 10]
+    sources += [
+        (r["tracker"], r["_histograms"])
+        for r in stats["real"].values()
+        if len(r["_histograms"]["fixation_duration_s"]) >= 10
+    ]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    panels = (("fixation_duration_s", "fixation duration (s; last bin >= 1.45)",
-               np.linspace(0, 1.5, 31)),
-              ("saccade_amplitude_deg", "saccade amplitude (deg; last bin >= 29)",
-               np.linspace(0, 30, 31)))
+    panels = (
+        ("fixation_duration_s", "fixation duration (s; last bin >= 1.45)", np.linspace(0, 1.5, 31)),
+        (
+            "saccade_amplitude_deg",
+            "saccade amplitude (deg; last bin >= 29)",
+            np.linspace(0, 30, 31),
+        ),
+    )
     axes[0].axvline(0.47, color="k", linestyle=":", label="mean in tasks, Land 1999")
     for ax, (key, label, bins) in zip(axes, panels, strict=True):
         for i, (name, h) in enumerate(sources):
             x = np.asarray(h[key], dtype=float)
             x = x[np.isfinite(x)]
             if len(x):
-                ax.hist(np.clip(x, bins[0], bins[-1]), bins=bins, density=True,
-                        histtype="step", linewidth=2.5 if i == 0 else 1.2,
-                        label=f"{name} (n={len(x)})")
+                ax.hist(
+                    np.clip(x, bins[0], bins[-1]),
+                    bins=bins,
+                    density=True,
+                    histtype="step",
+                    linewidth=2.5 if i == 0 else 1.2,
+                    label=f"{name} (n={len(x)})",
+                )
         ax.set_xlabel(label)
         ax.set_ylabel("density")
         ax.legend(fontsize=7)

@@ -315,8 +315,16 @@ def detect_eye_movements(
     if n == 0:
         empty = np.zeros(0, np.int8)
         return EyeMovementEvents(
-            np.zeros(0, FIXATION_DTYPE), np.zeros(0, SACCADE_DTYPE), np.zeros(0, BLINK_DTYPE),
-            0, 0, empty, np.zeros(0), 0.0, 0.0, 0.0,
+            np.zeros(0, FIXATION_DTYPE),
+            np.zeros(0, SACCADE_DTYPE),
+            np.zeros(0, BLINK_DTYPE),
+            0,
+            0,
+            empty,
+            np.zeros(0),
+            0.0,
+            0.0,
+            0.0,
         )
 
     segment, dt, t_next = _segments(t_s, config.max_sample_gap_factor)
@@ -344,8 +352,9 @@ def detect_eye_movements(
     # rays: the 20 ms detection window would flatten the peak of saccades shorter than ~50 ms.
     # At 60 Hz even this spans 33 ms, so peaks of saccades under ~15 deg read low.
     fine_speed = _velocity_rad_s(ray_f, valid_f, t_s, 1, seg_first, seg_end)
-    saccades = _saccades(ray_f, valid_f, segment, seg_first, seg_end, t_s, t_next, fine_speed,
-                         sample_class)
+    saccades = _saccades(
+        ray_f, valid_f, segment, seg_first, seg_end, t_s, t_next, fine_speed, sample_class
+    )
     first_of_segment = np.flatnonzero(np.concatenate([[True], segment[1:] != segment[:-1]]))
     last_of_segment = np.concatenate([first_of_segment[1:], [n]]) - 1
     return EyeMovementEvents(
@@ -416,12 +425,17 @@ def _fixations(ray, slow, valid, segment, t_s, t_next, sample_class, config):
 
     mean = mean_rays(starts, ends)
     gap_s = t_s[starts[1:]] - t_next[ends[:-1] - 1]
-    merge_prev = np.concatenate([[False], (
-        (segment[starts[1:]] == segment[ends[:-1] - 1])
-        & (gap_s <= config.merge_max_gap_s + _TIME_EPS_S)
-        & (invalid_count[starts[1:]] - invalid_count[ends[:-1]] == 0)
-        & (angle_between_rad(mean[1:], mean[:-1]) <= np.deg2rad(config.merge_max_angle_deg))
-    )])
+    merge_prev = np.concatenate(
+        [
+            [False],
+            (
+                (segment[starts[1:]] == segment[ends[:-1] - 1])
+                & (gap_s <= config.merge_max_gap_s + _TIME_EPS_S)
+                & (invalid_count[starts[1:]] - invalid_count[ends[:-1]] == 0)
+                & (angle_between_rad(mean[1:], mean[:-1]) <= np.deg2rad(config.merge_max_angle_deg))
+            ),
+        ]
+    )
     first = np.flatnonzero(~merge_prev)
     last = np.concatenate([first[1:], [len(starts)]]) - 1
     g_start, g_end = starts[first], ends[last]

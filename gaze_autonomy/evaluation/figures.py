@@ -26,6 +26,16 @@ def _plt():
     return plt
 
 
+def _finish(plt, fig, path: Path, title: str | None = None) -> Path:
+    """Titles, lays out, saves and closes a figure; returns its path."""
+    if title:
+        fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def _confusion_axes(ax, c: dict, title: str) -> None:
     """A confusion matrix with a precision row and a recall column (the paper's Figure 5)."""
     names = c["classes"]
@@ -94,15 +104,13 @@ def figure_5(report: dict, path: Path) -> Path | None:
     fig, axes = plt.subplots(1, len(panels), figsize=(3.4 * len(panels), 3.6), dpi=120)
     for ax, (c, title) in zip(np.atleast_1d(axes), panels, strict=True):
         _confusion_axes(ax, c, title)
-    fig.suptitle(
+    return _finish(
+        plt,
+        fig,
+        path,
         "Figure 5: confusion matrices (counts, row shares; recall right, precision "
-        "below, accuracy in the corner). Paper 1→1: accuracy verb 77 %, target 83 %",
-        fontsize=8,
+        "below, accuracy in the corner)\nPaper 1→1: accuracy verb 77 %, target 83 %",
     )
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def figure_6(report: dict, path: Path) -> Path | None:
@@ -112,7 +120,7 @@ def figure_6(report: dict, path: Path) -> Path | None:
     plt = _plt()
     axes_names = (*P.VERBS, *P.TARGETS)
     angles = np.linspace(0, 2 * np.pi, len(axes_names), endpoint=False)
-    fig = plt.figure(figsize=(6, 5.2), dpi=120)
+    fig = plt.figure(figsize=(6.4, 6.4), dpi=120)
     ax = fig.add_subplot(projection="polar")
     for tag, c in ab.items():
         f1 = {**c["verb"]["f1"], **c["target"]["f1"]}
@@ -130,16 +138,13 @@ def figure_6(report: dict, path: Path) -> Path | None:
         label.set_fontweight("bold")
     ax.set_ylim(0, 100)
     ax.set_yticks([22, 44, 66, 88])  # the paper's gridlines, offset by 22 %
-    ax.legend(loc="upper right", bbox_to_anchor=(1.45, 1.12), fontsize=7)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=7)
     ax.set_title(
         "Figure 6: F1 (%) per class by feature set, Activity 1 → 1\n"
         "paper averages: HO+GO verb 64 / target 71; all verb 77 / target 83",
         fontsize=8,
     )
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, path)
 
 
 def figure_8(report: dict, path: Path) -> Path | None:
@@ -152,7 +157,10 @@ def figure_8(report: dict, path: Path) -> Path | None:
         per = lc[which]["per_class"]
         names = list(per)
         pos = np.arange(len(names))
-        for offset, key, color in ((-0.18, "without_ms", "C1"), (0.18, "with_ms", "C0")):
+        for offset, key, color in (
+            (-0.18, "without_scored_ms", "C1"),
+            (0.18, "with_scored_ms", "C0"),
+        ):
             data = [per[n][key] if per[n][key] else [np.nan] for n in names]
             ax.boxplot(
                 data,
@@ -168,7 +176,7 @@ def figure_8(report: dict, path: Path) -> Path | None:
             ax.text(
                 i,
                 1.0,
-                "n/a" if p is None else f"p={p:.2g}",
+                f"{per[n]['n']} pairs\n" + ("p n/a" if p is None else f"p={p:.2g}"),
                 ha="center",
                 va="bottom",
                 fontsize=7,
@@ -180,20 +188,18 @@ def figure_8(report: dict, path: Path) -> Path | None:
         ax.set_title(
             f"{which}: orange HO+GO, blue HO+GO+GOA+GOAS ({len(lc['folds'])} folds)",
             fontsize=8,
-            pad=14,
+            pad=24,
         )
     paper = P.FIGURE_8
-    fig.suptitle(
+    return _finish(
+        plt,
+        fig,
+        path,
         f"Figure 8: latency with and without GOA/GOAS, Activity 1 → 1 (one-tailed "
         f"Wilcoxon). Paper: mean {paper['mean_latency_ms']['verb']:.0f} / "
         f"{paper['mean_latency_ms']['target']:.0f} ms, drops "
         f"{paper['mean_drop_ms']['verb']:.0f} / {paper['mean_drop_ms']['target']:.0f} ms",
-        fontsize=8,
     )
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def figure_4(report: dict, path: Path) -> Path | None:
@@ -232,16 +238,14 @@ def figure_4(report: dict, path: Path) -> Path | None:
         ax.set_ylabel("F1 (%)")
         ax.set_ylim(0, 100)
         ax.legend(fontsize=7)
-    fig.suptitle(
+    return _finish(
+        plt,
+        fig,
+        path,
         f"Figure 4: window sweep, Activity 1 → 1, folds per point: "
         f"{', '.join(map(str, folds))}. Paper: verb flat past 0.5 s; Object 3 "
         "~30 % → 80 % up to 1.8 s; 1.25 s chosen (dashed)",
-        fontsize=8,
     )
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
 
 
 def figure_observation_ratio(report: dict, path: Path) -> Path | None:
@@ -266,10 +270,7 @@ def figure_observation_ratio(report: dict, path: Path) -> Path | None:
     ax.set_ylabel("primitives predicted right (%)")
     ax.set_title("Accuracy by observation ratio, Activity 1 → 1 (filtered)", fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, path)
 
 
 def write_figures(report: dict, report_dir: Path) -> list[Path]:

@@ -15,7 +15,9 @@ A step with a truth but no prediction counts as wrong everywhere.
   75 % of whose steps are predicted right are scored. "First right" may come before the start
   (a negative latency): if the prediction is already right at the start, the latency goes
   back to where that run of right predictions began, but never into an earlier primitive of
-  the same class (there the prediction was right for that one, not early for this one).
+  the same class (there the prediction was right for that one, not early for this one) and
+  never past the start of the primitive just before (a prediction that never changes would
+  otherwise look early by whole primitives).
 - Observation ratio (Ryoo 2011, as the paper uses it): accuracy of the prediction made when a
   share r of each primitive has been observed, and the least r giving 60 % accuracy.
 - Earliness of reaches: whether the target is recognised (the filtered prediction right and
@@ -188,24 +190,29 @@ def runs(keys) -> tuple[np.ndarray, np.ndarray]:
     return starts, ends
 
 
-def _right_since(pred: np.ndarray, truth: np.ndarray, cls: int, step: int, start: int) -> int:
-    """First step of the run of ``pred == cls`` that ends at ``step``.
+def _right_since(
+    pred: np.ndarray, truth: np.ndarray, cls: int, step: int, start: int, earliest: int = 0
+) -> int:
+    """First step of the run of ``pred == cls`` that ends at ``step``, not before ``earliest``.
 
     The run may reach before ``start`` (the primitive's first step) only through steps that
     do not belong to an earlier primitive of the same class.
     """
     k = step
-    while k > 0 and pred[k - 1] == cls and not (k - 1 < start and truth[k - 1] == cls):
+    while k > earliest and pred[k - 1] == cls and not (k - 1 < start and truth[k - 1] == cls):
         k -= 1
     return k
 
 
-def primitive_latency(truth, pred, start: int, end: int) -> tuple[float, int | None]:
+def primitive_latency(
+    truth, pred, start: int, end: int, earliest: int = 0
+) -> tuple[float, int | None]:
     """(share of steps right, latency in steps or None) of the primitive ``start:end``.
 
     ``truth`` and ``pred`` are the whole recording's (T,) true and filtered classes; the
-    primitive's class is ``truth[start]``. The latency is None when the prediction is never
-    right within the primitive.
+    primitive's class is ``truth[start]``; ``earliest`` the first step an early prediction
+    may count from (the previous primitive's start). The latency is None when the
+    prediction is never right within the primitive.
     """
     truth, pred = _pair(truth, pred)
     if not 0 <= start < end <= len(truth):
@@ -216,7 +223,7 @@ def primitive_latency(truth, pred, start: int, end: int) -> tuple[float, int | N
     if not right.any():
         return share, None
     if right[0]:
-        return share, _right_since(pred, truth, cls, start, start) - start
+        return share, _right_since(pred, truth, cls, start, start, earliest) - start
     return share, int(np.argmax(right))
 
 
@@ -235,12 +242,20 @@ class PrimitiveLatencies:
         return self.share_right > LATENCY_RULE_SHARE
 
 
+def previous_starts(starts) -> np.ndarray:
+    """(P,) for each primitive (sorted by start) the start of the one before it (0 first)."""
+    starts = np.asarray(starts, np.int64)
+    return np.concatenate([[0], starts[:-1]]) if len(starts) else starts
+
+
 def primitive_latencies(truth, pred, starts, ends) -> PrimitiveLatencies:
-    """Latencies of the primitives ``starts[i]:ends[i]`` of one recording."""
+    """Latencies of all the primitives ``starts[i]:ends[i]`` of one recording, in time order."""
     truth, pred = _pair(truth, pred)
     share, latency = [], []
-    for s, e in zip(np.asarray(starts), np.asarray(ends), strict=True):
-        r, lat = primitive_latency(truth, pred, int(s), int(e))
+    for s, e, first in zip(
+        np.asarray(starts), np.asarray(ends), previous_starts(starts), strict=True
+    ):
+        r, lat = primitive_latency(truth, pred, int(s), int(e), int(first))
         share.append(r)
         latency.append(np.nan if lat is None else float(lat))
     starts = np.asarray(starts, np.int64)
@@ -384,22 +399,24 @@ class ReachEarliness:
 
 
 def reach_earliness(truth, pred, t0_s: float, dt_s: float, reaches) -> ReachEarliness:
-    """Earliness of ``reaches``: rows (start step, onset s, arrival s) of one recording.
+    """Earliness of ``reaches``: rows (start step, onset s, arrival s, earliest step).
 
     The target counts as recognised before arrival when the prediction at the last step
     before the arrival is right; it was recognised at the start of that run of right
     predictions (found as for the latency: never reaching into an earlier primitive of the
-    same target). A prediction at step k is made at t0 + k dt.
+    same target, nor before the earliest step, the previous primitive's start). A
+    prediction at step k is made at t0 + k dt.
     """
     truth, pred = _pair(truth, pred)
     recognised, onset, arrival = [], [], []
-    for start, t_on, t_arr in reaches:
+    for start, t_on, t_arr, earliest in reaches:
         start = int(start)
         cls = truth[start]
         # The last step made before the arrival (a tolerance for times on the step grid).
         last = min(int(np.ceil((t_arr - t0_s) / dt_s - 1e-9)) - 1, len(pred) - 1)
         if last >= 0 and pred[last] == cls:
-            recognised.append(t0_s + dt_s * _right_since(pred, truth, cls, last, start))
+            since = _right_since(pred, truth, cls, last, start, int(earliest))
+            recognised.append(t0_s + dt_s * since)
         else:
             recognised.append(np.nan)
         onset.append(t_on)

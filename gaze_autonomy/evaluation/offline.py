@@ -205,8 +205,12 @@ def fold_key(spec: FoldSpec, data: list[TrialInfo]) -> str:
     """Hash of the fold's training spec, its full feature and training configs, its data."""
     feature_config, train_config = spec.configs()
     blob = json.dumps(
-        [spec.training_key(), feature_config.to_json(), asdict(train_config),
-         train_fingerprint(data, spec)],
+        [
+            spec.training_key(),
+            feature_config.to_json(),
+            asdict(train_config),
+            train_fingerprint(data, spec),
+        ],
         sort_keys=True,
     )
     return hashlib.sha256(blob.encode()).hexdigest()[:12]
@@ -337,8 +341,13 @@ def plan_folds(cfg: ProtocolConfig, data: list[TrialInfo]) -> list[tuple[str, Fo
     sweep_folds = cfg.sweep_folds or cfg.folds
     # Running order: Table 2's first training activity, then latency's other feature set
     # (so Figure 8 is whole next), then Table 2's other training activities, then the sweeps.
-    steps = [("table2", train_acts[:1]), ("latency", ()), ("table2", train_acts[1:]),
-             ("ablation", ()), ("window", ())]
+    steps = [
+        ("table2", train_acts[:1]),
+        ("latency", ()),
+        ("table2", train_acts[1:]),
+        ("ablation", ()),
+        ("window", ()),
+    ]
     for protocol, acts in steps:
         if protocol not in cfg.protocols:
             continue
@@ -717,6 +726,10 @@ def evaluate(
             command,
             str(data_dir),
             paths=paths,
+            sweep_subjects=choose_subjects(
+                sorted({t.subject for t in data if t.activity == train[0]}),
+                config.sweep_folds or config.folds,
+            ),
         )
         write_report(report, report_dir)
         return report

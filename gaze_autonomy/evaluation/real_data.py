@@ -64,11 +64,21 @@ NEON_BLINK_DTYPE = np.dtype(
 )
 NEON_FIXATION_DTYPE = np.dtype(
     [("event_type", "<i4"), ("start_timestamp_ns", "<i8"), ("end_timestamp_ns", "<i8")]
-    + [(name, "<f4") for name in (
-        "start_gaze_x", "start_gaze_y", "end_gaze_x", "end_gaze_y", "mean_gaze_x",
-        "mean_gaze_y", "amplitude_pixels", "amplitude_angle_deg", "mean_velocity",
-        "max_velocity",
-    )]
+    + [
+        (name, "<f4")
+        for name in (
+            "start_gaze_x",
+            "start_gaze_y",
+            "end_gaze_x",
+            "end_gaze_y",
+            "mean_gaze_x",
+            "mean_gaze_y",
+            "amplitude_pixels",
+            "amplitude_angle_deg",
+            "mean_velocity",
+            "max_velocity",
+        )
+    ]
 )
 NEON_FIXATION, NEON_SACCADE = 1, 0
 EYELINK_DEFAULT_DISTANCE_CM = 57.0
@@ -124,8 +134,10 @@ def _rays_of(rec: Recording) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _camera_text(cam: CameraIntrinsics) -> str:
-    return (f"{cam.width}x{cam.height} px, fx {cam.fx:.1f}, fy {cam.fy:.1f}, "
-            f"{sum(1 for d in cam.distortion if d)} distortion coefficients")
+    return (
+        f"{cam.width}x{cam.height} px, fx {cam.fx:.1f}, fy {cam.fy:.1f}, "
+        f"{sum(1 for d in cam.distortion if d)} distortion coefficients"
+    )
 
 
 def load_pupil_cloud_export(folder: Path) -> GazeStream:
@@ -144,8 +156,9 @@ def load_pupil_cloud_export(folder: Path) -> GazeStream:
         raise RecordingError(f"{path}: timestamps not strictly increasing; cannot align columns")
     angles = None
     if rows and "azimuth [deg]" in rows[0]:
-        angles = np.array([[_float(r["azimuth [deg]"]), _float(r["elevation [deg]"])]
-                           for r in rows])
+        angles = np.array(
+            [[_float(r["azimuth [deg]"]), _float(r["elevation [deg]"])] for r in rows]
+        )
     vendor = VendorEvents(source="Pupil Cloud fixation ids (gaze.csv) and blinks.csv")
     if rows and "fixation id" in rows[0]:
         ids = np.array([int(r["fixation id"]) if r["fixation id"].strip() else -1 for r in rows])
@@ -155,8 +168,10 @@ def load_pupil_cloud_export(folder: Path) -> GazeStream:
         b, _lines = read_vendor_csv(
             blinks, ("start timestamp [ns]", "end timestamp [ns]"), "Pupil Cloud blinks.csv"
         )
-        ns = np.array([[int(r["start timestamp [ns]"]), int(r["end timestamp [ns]"])] for r in b],
-                      dtype=np.int64).reshape(-1, 2)
+        ns = np.array(
+            [[int(r["start timestamp [ns]"]), int(r["end timestamp [ns]"])] for r in b],
+            dtype=np.int64,
+        ).reshape(-1, 2)
         vendor.blinks_s = (ns - t_ns[0]) / 1e9
     return GazeStream(
         name="pupil_cloud_export",
@@ -218,8 +233,12 @@ def neon_scene_camera(path: Path) -> CameraIntrinsics:
     if not np.isfinite(K).all() or not 100 < K[0, 0] < 10_000 or K[2, 2] != 1.0:
         raise RecordingError(f"{path}: scene_camera_matrix {K.tolist()} is not a camera matrix")
     return CameraIntrinsics(
-        width=NEON_SCENE_SIZE_PX[0], height=NEON_SCENE_SIZE_PX[1],
-        fx=float(K[0, 0]), fy=float(K[1, 1]), cx=float(K[0, 2]), cy=float(K[1, 2]),
+        width=NEON_SCENE_SIZE_PX[0],
+        height=NEON_SCENE_SIZE_PX[1],
+        fx=float(K[0, 0]),
+        fy=float(K[1, 1]),
+        cx=float(K[0, 2]),
+        cy=float(K[1, 2]),
         distortion=tuple(float(d) for d in c["scene_distortion_coefficients"]),
     )
 
@@ -421,8 +440,11 @@ def vendor_sample_classes(vendor: VendorEvents, t_s: np.ndarray) -> np.ndarray:
     """Per-sample classes (eye_movements' FIXATION, SACCADE, INVALID for blinks, else
     UNCLASSIFIED) from the vendor's event intervals, to compare with the detector's."""
     classes = np.full(len(t_s), UNCLASSIFIED, np.int8)
-    for intervals, cls in ((vendor.fixations_s, FIXATION), (vendor.saccades_s, SACCADE),
-                           (vendor.blinks_s, INVALID)):
+    for intervals, cls in (
+        (vendor.fixations_s, FIXATION),
+        (vendor.saccades_s, SACCADE),
+        (vendor.blinks_s, INVALID),
+    ):
         start = np.searchsorted(t_s, intervals[:, 0] - _SAMPLE_TIME_EPS_S)
         end = np.searchsorted(t_s, intervals[:, 1] - _SAMPLE_TIME_EPS_S)
         for a, b in zip(start, end, strict=True):

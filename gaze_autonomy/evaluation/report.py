@@ -167,7 +167,8 @@ def _earliness(trials) -> dict:
     parts = []
     sources = set()
     for t in trials:
-        reaches = [(s, on, arr) for s, on, arr, _ in t.rec["reaches"]]
+        first = dict(zip(t.starts.tolist(), M.previous_starts(t.starts).tolist(), strict=True))
+        reaches = [(s, on, arr, first.get(s, 0)) for s, on, arr, _ in t.rec["reaches"]]
         sources |= {src for *_, src in t.rec["reaches"]}
         parts.append(
             M.reach_earliness(
@@ -334,6 +335,13 @@ def _latency_comparison(store: FoldStore, train: str, window: int) -> dict | Non
             per_class[name] = {
                 "with_ms": b.tolist(),
                 "without_ms": a.tolist(),
+                # every scored primitive of the class, paired or not (the boxes of the figure)
+                "with_scored_ms": (
+                    lat_w.latency_steps[(lat_w.cls == k) & lat_w.scored] * dt * 1e3
+                ).tolist(),
+                "without_scored_ms": (
+                    lat_o.latency_steps[(lat_o.cls == k) & lat_o.scored] * dt * 1e3
+                ).tolist(),
                 **test,
                 "mean_with_ms": float(b.mean()) if len(b) else None,
                 "mean_without_ms": float(a.mean()) if len(a) else None,
@@ -363,8 +371,14 @@ def build_report(
     command: str = "",
     data_dir: str = "",
     paths: list[Path] | None = None,
+    sweep_subjects: list[str] | None = None,
 ) -> dict:
-    """The report dict from the fold results ``paths`` (default: all under ``report_dir``)."""
+    """The report dict from the fold results ``paths`` (default: all under ``report_dir``).
+
+    The sweeps (ablation, window) use only the held-out ``sweep_subjects`` (None: all), so
+    each point of a sweep pools the same folds.
+    """
+    pick = set(sweep_subjects) if sweep_subjects is not None else None
     store = FoldStore(report_dir, paths)
     head_train = train_activities[0]
     report = {
@@ -419,13 +433,13 @@ def build_report(
         report["latency_comparison"] = lat
     ablation = {}
     for features in ABLATION_FEATURES:
-        c = condition(store, head_train, features, window, head_train, detail=False)
+        c = condition(store, head_train, features, window, head_train, False, pick)
         if c is not None:
             ablation[features_tag(features)] = c
     report["ablation"] = ablation
     sweep = {}
     for w in windows:
-        c = condition(store, head_train, ALL_FEATURES, w, head_train, detail=False)
+        c = condition(store, head_train, ALL_FEATURES, w, head_train, False, pick)
         if c is not None:
             sweep[str(w)] = c
     report["window_sweep"] = sweep
@@ -579,6 +593,15 @@ def _confusion_md(report) -> list[str]:
     return lines + [""]
 
 
+def _classes_where(lc: dict, keep) -> str:
+    return ", ".join(
+        f"{w} {n}"
+        for w in ("verb", "target")
+        for n, c in lc[w]["per_class"].items()
+        if keep(c["p_one_tailed"])
+    )
+
+
 def _latency_md(report) -> list[str]:
     lines = [
         "## Figure 8: observational latency with and without GOA/GOAS (Activity 1 → 1)",
@@ -627,16 +650,11 @@ def _latency_md(report) -> list[str]:
         f"{f8['mean_drop_ms']['target']:.0f} ms |",
         f"| primitives in the test | {va['n']} (verb), {ta['n']} (target) | {f8['primitives']} |",
         "| classes not significant at 0.05 | "
-        + (
-            ", ".join(
-                f"{w} {n}"
-                for w in ("verb", "target")
-                for n, c in lc[w]["per_class"].items()
-                if c["p_one_tailed"] is None or c["p_one_tailed"] >= 0.05
-            )
-            or "none"
-        )
+        + (_classes_where(lc, lambda p: p is not None and p >= 0.05) or "none")
         + " | target pitcher lid |",
+        "| classes without a test (< 2 pairs, or no difference) | "
+        + (_classes_where(lc, lambda p: p is None) or "none")
+        + " | — |",
         "",
     ]
     return lines
