@@ -1,7 +1,8 @@
 """The offline protocol: fold planning, resumable fold files, and one tiny end-to-end `evaluate`.
 
-The end-to-end runs use a 3-subject, 1-trial corpus of Activities 1 and 2 generated here, two
-folds and one epoch: they check the plumbing and the report's shape, not the scores.
+The end-to-end runs use a 2-subject, 1-trial corpus of Activities 1 and 2 generated here, two
+folds, one epoch and a 10-step window: they check the plumbing and the report's shape, not the
+scores.
 """
 
 import json
@@ -138,7 +139,7 @@ def tiny_corpus(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("corpus")
     generate_corpus(
         out,
-        subjects=3,
+        subjects=2,
         trials=1,
         activities=["powdered_drink", "instant_coffee"],
         seed=0,
@@ -149,17 +150,23 @@ def tiny_corpus(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="module")
+def feature_cache(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("features")
+
+
 TINY = dict(
     protocols=("table2", "latency"),
     train_activities=("1",),
     test_activities=("1", "2"),
     folds=2,
     epochs=1,
+    window_steps=10,
 )
 
 
 def test_evaluate_end_to_end_writes_the_report_and_a_rerun_skips_finished_folds(
-    tiny_corpus, tmp_path
+    tiny_corpus, feature_cache, tmp_path
 ):
     report_dir = tmp_path / "report"
     report = evaluate(
@@ -167,6 +174,7 @@ def test_evaluate_end_to_end_writes_the_report_and_a_rerun_skips_finished_folds(
         report_dir,
         ProtocolConfig(**TINY),
         processes=1,
+        cache_dir=feature_cache,
         progress=False,
         command="gaze-autonomy evaluate ...",
     )
@@ -209,10 +217,15 @@ def test_evaluate_end_to_end_writes_the_report_and_a_rerun_skips_finished_folds(
     assert {p: p.stat().st_mtime_ns for p in folds} == stamps
 
 
-def test_folds_run_as_ray_tasks_on_a_local_ray(tiny_corpus, tmp_path):
+def test_folds_run_as_ray_tasks_on_a_local_ray(tiny_corpus, feature_cache, tmp_path):
     ray = pytest.importorskip("ray")
     cfg = ProtocolConfig(
-        protocols=("table2",), train_activities=("1",), test_activities=("1",), folds=2, epochs=1
+        protocols=("table2",),
+        train_activities=("1",),
+        test_activities=("1",),
+        folds=2,
+        epochs=1,
+        window_steps=10,
     )
     data = scan_data(tiny_corpus)
     specs = [s for _, s in plan_folds(cfg, data)]
@@ -224,7 +237,7 @@ def test_folds_run_as_ray_tasks_on_a_local_ray(tiny_corpus, tmp_path):
             tmp_path,
             data,
             ray_address="auto",
-            cache_dir=tmp_path / "cache",
+            cache_dir=feature_cache,
             progress=False,
         )
     finally:
