@@ -247,3 +247,33 @@ def test_folds_run_as_ray_tasks_on_a_local_ray(tiny_corpus, feature_cache, tmp_p
         result = json.loads(fold_path(tmp_path, spec, data).read_text())
         assert result["spec"]["test_subject"] == spec.test_subject
         assert result["tests"]["powdered_drink"]["trials"]
+
+
+def test_the_evaluate_command_rebuilds_a_report_and_refuses_unknown_protocols(
+    tiny_corpus, tmp_path, capsys
+):
+    from gaze_autonomy.cli import main
+
+    out = tmp_path / "report"
+    args = [
+        "evaluate",
+        "--data",
+        str(tiny_corpus),
+        "--out",
+        str(out),
+        "--train-activity",
+        "1",
+        "--test-activity",
+        "1",
+        "--folds",
+        "2",
+    ]
+    assert main([*args, "--report-only", "--quiet"]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["folds_done"] == 0 and report["folds_planned"] == 4  # 2 subjects × (all, HO+GO)
+    assert (
+        "--folds 2" in report["command"]
+        and "0 of 4 planned folds" in (out / "report.md").read_text()
+    )
+    assert main([*args, "--protocol", "tabel2"]) == 2
+    assert "tabel2" in capsys.readouterr().err
