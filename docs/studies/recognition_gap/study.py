@@ -233,7 +233,7 @@ def ideal_tracker_corpus(data: Path, out: Path) -> Path:
         new = [lines[0]]
         for line, u, v in zip(lines[1:], truth["u_ideal"], truth["v_ideal"], strict=True):
             t, u0, _, conf = line.split(",")
-            new.append(line if u0 in ("", "nan") else f"{t},{u!r},{v!r},{conf}")
+            new.append(line if u0 in ("", "nan") else f"{t},{float(u)!r},{float(v)!r},{conf}")
         (tmp / folder.name / "gaze.csv").write_text("\n".join(new) + "\n")
     tmp.rename(out)
     return out
