@@ -18,7 +18,7 @@ BENCH_MODULES = (
     "gaze_autonomy.gaze.bench",  # gaze_step_us_p50/_p99, gaze_batch_s
     "gaze_autonomy.human.bench",  # generate_corpus_s
     "gaze_autonomy.recognition.bench",  # pipeline/recogniser_step_us, train_windows_per_s, loso
-    "gaze_autonomy.autonomy.bench_safety",  # safety_step_us_p50/_p99, safety_sim_slowdown
+    "gaze_autonomy.autonomy.bench_safety",  # safety_step_us_p50/_p99, _cold_, sim_slowdown
 )
 
 

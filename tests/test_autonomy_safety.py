@@ -6,6 +6,8 @@ import math
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 
 from gaze_autonomy.autonomy import safety as sf
 from gaze_autonomy.autonomy.safety import SafetyConfig, ViolationKind
@@ -122,8 +124,15 @@ def test_sphere_box_gaps_bound_the_true_distance():
     X[0, :3, 3] = [1.0, 0.0, 0.0]
     half = np.array([[0.1, 0.2, 0.3]])
     c = np.array([[1.0, 0.0, 0.5], [1.0, 0.0, 0.0], [1.5, 0.5, 0.0]])
-    gaps = sf.sphere_box_gaps_m(c, np.array([0.05, 0.05, 0.1]), X, half)
+    gaps = sf.sphere_box_gaps_m(c, np.array([0.05, 0.05, 0.1]), X[:, :3, :3], X[:, :3, 3], half)
     np.testing.assert_allclose(gaps[:, 0], [0.15, -0.05, np.hypot(0.4, 0.3) - 0.1])
+    # The same box turned 90 degrees about z: its 0.2 m half extent now lies along world x.
+    X_turned = X.copy()
+    X_turned[0, :3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    boxes = np.concatenate([X, X_turned])
+    both = sf.sphere_box_gaps_m(np.array([[1.5, 0.0, 0.0]]), np.zeros(1), boxes[:, :3, :3],
+                                boxes[:, :3, 3], np.concatenate([half, half]))
+    np.testing.assert_allclose(both, [[0.4, 0.3]])
 
 
 def test_state_counts_onsets_by_kind_and_latches_the_first_until_a_clean_reset():
@@ -521,3 +530,73 @@ def test_a_fast_motion_in_a_running_station_latches_a_stop():
     assert {K.TOOL_SPEED, K.JOINT_VELOCITY} <= _kinds(state)
     first = {e.kind: e.t_s for e in reversed(state.events)}
     assert 0.2 < first[K.TOOL_SPEED] < 0.9
+
+
+class _HoldOnStop(LeafSystem):
+    """A stand-in for the executor: passes the command through until ``stop``, then holds
+    the arm where it was measured at that instant (at rest)."""
+
+    def __init__(self, period_s):
+        super().__init__()
+        self.DeclareVectorInputPort("command", 14)
+        self.DeclareVectorInputPort("safety_stop", 1)
+        self.DeclareVectorInputPort("arm_state", 14)
+        held = self.DeclareDiscreteState(8)  # [stopped, q_hold (7)]
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareVectorOutputPort("arm_desired_state", 14, self._calc,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self._held = held
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._held).get_value()
+        if x[0] < 0.5 and self.get_input_port(1).Eval(context)[0] > 0.5:
+            discrete_state.set_value(self._held, np.concatenate(
+                [[1.0], self.get_input_port(2).Eval(context)[:7]]))
+
+    def _calc(self, context, output):
+        x = context.get_discrete_state(self._held).get_value()
+        if x[0] > 0.5:
+            output.SetFromVector(np.concatenate([x[1:], np.zeros(7)]))
+        else:
+            output.SetFromVector(self.get_input_port(0).Eval(context))
+
+
+def test_the_stop_fed_back_to_what_commands_the_arm_brings_it_to_rest():
+    scenario = load_scenario(SCENARIO)
+    builder = DiagramBuilder()
+    station, handles = st.build_station(scenario)
+    builder.AddNamedSystem("station", station)
+    source = builder.AddSystem(TrajectorySource(
+        st.scripted_joint_trajectory(scenario.q_home_rad, 2.0, speed=1.5),
+        output_derivative_order=1))
+    gate = builder.AddNamedSystem("gate", _HoldOnStop(scenario.time_step_s))
+    for port, value in (("gripper.command", st.GRIPPER_OPEN_WIDTH_M), ("grasp.command", -1.0)):
+        builder.Connect(builder.AddSystem(ConstantVectorSource([value])).get_output_port(),
+                        station.GetInputPort(port))
+    builder.Connect(source.get_output_port(), gate.GetInputPort("command"))
+    builder.Connect(station.GetOutputPort("arm.state"), gate.GetInputPort("arm_state"))
+    builder.Connect(gate.GetOutputPort("arm_desired_state"),
+                    station.GetInputPort("arm.desired_state"))
+    monitor = sf.add_safety_monitor(builder, station, handles,
+                                    gate.GetOutputPort("arm_desired_state"),
+                                    stop_to=gate.GetInputPort("safety_stop"))
+    diagram = builder.Build()  # stop -> gate -> arm_desired_state -> monitor: no algebraic loop
+    simulator = st.make_simulator(diagram, handles)
+    simulator.AdvanceTo(2.0)
+    context = monitor.GetMyContextFromRoot(simulator.get_context())
+    state = monitor.monitor_state(context)
+    assert state.stopped_by is not None and state.stopped_by.t_s < 1.0
+    v = station.GetOutputPort("arm.state").Eval(station.GetMyContextFromRoot(
+        simulator.get_context()))[7:]
+    assert np.abs(v).max() < 1e-3  # held at rest a second after the stop
+
+
+def test_the_quick_benchmark_measures_its_named_figures():
+    from gaze_autonomy.autonomy import bench_safety
+
+    figures = {}
+    bench_safety.run(figures, quick=True)
+    assert set(figures) == {"safety_step_us_p50", "safety_step_us_p99",
+                            "safety_step_cold_us_p50", "safety_sim_slowdown"}
+    assert all(math.isfinite(v) and v > 0 for v in figures.values())
+    assert figures["safety_step_us_p99"] >= figures["safety_step_us_p50"]

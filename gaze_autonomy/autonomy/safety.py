@@ -351,13 +351,31 @@ def bounding_box_half_extents_m(shape) -> np.ndarray:
     return np.full(3, bounding_radius_m(shape))
 
 
-def sphere_box_gaps_m(c_A_m, r_A_m, X_WB_boxes, half_B_m) -> np.ndarray:
-    """(A, B) distances between spheres (c_A, r_A) and boxes (poses X_WB (B, 4, 4), half
-    extents (B, 3)); negative where they overlap (then a bound, not the depth)."""
-    local = np.einsum("bji,abj->abi", X_WB_boxes[:, :3, :3],
-                      c_A_m[:, None, :] - X_WB_boxes[None, :, :3, 3])  # (A, B, 3), box frames
-    outside = np.maximum(np.abs(local) - half_B_m[None], 0.0)
-    return np.sqrt(np.einsum("abi,abi->ab", outside, outside)) - r_A_m[:, None]
+def sphere_box_gaps_m(c_A_m, r_A_m, R_WB_boxes, p_WB_boxes_m, half_B_m) -> np.ndarray:
+    """(A, B) distances between spheres (c_A (A, 3), r_A (A,)) and boxes (rotations R_WB
+    (B, 3, 3), centres p_WB (B, 3), half extents (B, 3)); negative where they overlap (then a
+    bound, not the depth)."""
+    n_boxes = len(R_WB_boxes)
+    # The sphere centres in every box frame, laid out (A, 3, B) so that each coordinate is
+    # one contiguous (A, B) block: one matrix product instead of a per-pair einsum (5x faster).
+    R_cols = R_WB_boxes.transpose(1, 2, 0).reshape(3, 3 * n_boxes)
+    p_in_box = _rotate_rows(R_WB_boxes.transpose(0, 2, 1), p_WB_boxes_m)  # (B, 3)
+    local = (np.asarray(c_A_m) @ R_cols).reshape(len(c_A_m), 3, n_boxes) - p_in_box.T[None]
+    out = np.maximum(np.abs(local) - np.asarray(half_B_m).T[None], 0.0)
+    squared = out[:, 0] * out[:, 0] + out[:, 1] * out[:, 1] + out[:, 2] * out[:, 2]
+    return np.sqrt(squared) - np.asarray(r_A_m)[:, None]
+
+
+def _rotate_rows(R, v):
+    """R[n] @ v[n] for (N, 3, 3) and (N, 3), by columns (numpy's batched matmul and einsum
+    loop per 3x3 product, several times slower at these sizes)."""
+    return R[:, :, 0] * v[:, 0:1] + R[:, :, 1] * v[:, 1:2] + R[:, :, 2] * v[:, 2:3]
+
+
+def _compose_rows(R_a, R_b):
+    """R_a[n] @ R_b[n] for (N, 3, 3) stacks, by columns (as ``_rotate_rows``)."""
+    return (R_a[:, :, 0:1] * R_b[:, 0:1, :] + R_a[:, :, 1:2] * R_b[:, 1:2, :]
+            + R_a[:, :, 2:3] * R_b[:, 2:3, :])
 
 
 @dataclass(frozen=True)
@@ -439,8 +457,13 @@ def robot_clearances(query_object, geometry: RobotGeometry, X_WB, held_index: in
     saturates at ``head_bound_m``.
     """
     robot, env = geometry.splits[held_index + 1]
-    X_WG = X_WB[geometry.body_of] @ geometry.X_BG  # (G, 4, 4)
-    gaps = sphere_box_gaps_m(X_WG[robot, :3, 3], geometry.radius_m[robot], X_WG[env],
+    X_WB_robot = X_WB[geometry.body_of[robot]]
+    c_robot = _rotate_rows(X_WB_robot[:, :3, :3], geometry.X_BG[robot, :3, 3]) \
+        + X_WB_robot[:, :3, 3]
+    X_WB_env = X_WB[geometry.body_of[env]]
+    R_WG_env = _compose_rows(X_WB_env[:, :3, :3], geometry.X_BG[env, :3, :3])
+    p_WG_env = _rotate_rows(X_WB_env[:, :3, :3], geometry.X_BG[env, :3, 3]) + X_WB_env[:, :3, 3]
+    gaps = sphere_box_gaps_m(c_robot, geometry.radius_m[robot], R_WG_env, p_WG_env,
                              geometry.half_extents_m[env])
     i, j = np.nonzero(gaps < bound_m)
     keys = ("object_hand_m", "object_arm_m", "table_hand_m", "table_arm_m")
@@ -686,18 +709,25 @@ def violation_counts_by_label(counts) -> dict[str, int]:
 
 
 def add_safety_monitor(builder, station, handles, arm_desired_state_source,
-                       config: SafetyConfig | None = None, name: str = "safety_monitor"):
+                       config: SafetyConfig | None = None, name: str = "safety_monitor",
+                       stop_to=None, head_pose_source=None):
     """Adds a SafetyMonitor to ``builder`` and connects it to ``station`` (already added).
 
     ``arm_desired_state_source`` is the output port that drives the station's
-    ``arm.desired_state`` (the monitor compares it with the measured state). Returns the
-    monitor; connect its ``stop`` (and, if wanted, ``reset``) to the executor yourself.
+    ``arm.desired_state`` (the monitor compares it with the measured state). ``stop_to``
+    (optional) is an input port that gets the latched ``stop`` (e.g. the executor's
+    ``safety_stop``); ``head_pose_source`` (optional) an output port of the person's head
+    pose X_WH (e.g. the simulated operator's ``head_pose``). Returns the monitor.
     """
     monitor = builder.AddNamedSystem(name, SafetyMonitor(handles, config))
     for source, sink in (("arm.state", "arm_state"), ("grasp.state", "grasp_state"),
                          ("body_poses", "body_poses"), ("query_object", "query_object")):
         builder.Connect(station.GetOutputPort(source), monitor.GetInputPort(sink))
     builder.Connect(arm_desired_state_source, monitor.GetInputPort("arm_desired_state"))
+    if stop_to is not None:
+        builder.Connect(monitor.GetOutputPort("stop"), stop_to)
+    if head_pose_source is not None:
+        builder.Connect(head_pose_source, monitor.GetInputPort("head_pose"))
     return monitor
 
 
