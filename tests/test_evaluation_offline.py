@@ -129,6 +129,18 @@ def test_a_fold_is_done_only_with_every_test_activity_on_the_current_data(tmp_pa
     assert fold_path(tmp_path, spec, changed) != path
 
 
+def test_the_data_fingerprint_ignores_provenance_in_meta_extra(tmp_path):
+    from gaze_autonomy.evaluation.offline import content_fingerprint
+
+    (tmp_path / "gaze.csv").write_text("t,u,v,confidence\n0,1,2,1\n")
+    meta = {"subject": "s01", "activity": "powdered_drink", "extra": {"generator": {"version": 1}}}
+    first = content_fingerprint(tmp_path, meta)
+    assert content_fingerprint(tmp_path, {**meta, "extra": {"generator": {"version": 2}}}) == first
+    assert content_fingerprint(tmp_path, {**meta, "subject": "s02"}) != first
+    (tmp_path / "gaze.csv").write_text("t,u,v,confidence\n0,1,3,1\n")
+    assert content_fingerprint(tmp_path, meta) != first
+
+
 # --- end to end on a tiny generated corpus -----------------------------------------------------
 
 
