@@ -39,6 +39,7 @@ from bad_input import (
 )
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from test_importers import _write_c3d  # the c3d files the importer tests write
 
 from gaze_autonomy.activity_objects import ACTIVITIES_DIR
 from gaze_autonomy.human.activity import load_activity
@@ -47,7 +48,6 @@ from gaze_autonomy.recording.io import read_recording, write_recording
 from gaze_autonomy.recording.types import BodyTrajectory, GazeSamples, Recording
 from gaze_autonomy.scene.scenario import SCENARIOS_DIR, load_scenario
 
-SHARED = Path(__file__).resolve().parent  # for the real data, see `seeds`
 EXAMPLES = 25  # per hypothesis test: ~0.05 s each for the readers, the battery ~1 min in all
 BATTERY = settings(
     max_examples=EXAMPLES,
@@ -95,19 +95,6 @@ def _tobii_lines(shared: Path | None) -> str:
               "data": {} if i % 17 == 0 else {"gaze2d": [0.4 + 0.001 * i, 0.5]}}
              for i in range(120)]
     return "".join(json.dumps(x) + "\n" for x in lines)
-
-
-def _write_c3d(path: Path, labels, points_mm: np.ndarray, rate_hz: float, units="mm"):
-    import ezc3d
-
-    c3d = ezc3d.c3d()
-    c3d["parameters"]["POINT"]["RATE"]["value"] = [rate_hz]
-    c3d["parameters"]["POINT"]["LABELS"]["value"] = tuple(labels)
-    c3d["parameters"]["POINT"]["UNITS"]["value"] = [units]
-    data = np.ones((4, *points_mm.shape[1:]))
-    data[:3] = points_mm
-    c3d["data"]["points"] = data
-    c3d.write(str(path))
 
 
 def _c3d_points(frames=20) -> np.ndarray:
@@ -538,6 +525,18 @@ COMMAND_CASES = [
     ("bench --only nothing", ["--only"]),
     ("execute --scenario make_tea", ["make_tea"]),
     ("execute --scenario {missing}.yaml", ["{missing}.yaml"]),
+    ("train --data {missing} --out {new}", ["{missing}"]),
+    ("train --data {file} --out {new}", ["{file}"]),
+    ("train --data {folder} --out {new}", ["{folder}"]),
+    ("train --data {rec} --out {file}", ["{file}"]),
+    ("train --data {rec} --out {ro}/run", ["{ro}"]),
+    ("train --data {rec} --out {new} --window 0", ["window"]),
+    ("train --data {rec} --out {new} --lr nan", ["lr"]),
+    ("train --data {rec} --out {new} --features nonsense", ["nonsense"]),
+    # predict looks for its model first (none is bundled yet), so each names a --model.
+    ("predict {missing} --model {folder} --out {new}.csv", ["{folder}", "{missing}"]),
+    ("predict {rec} --model {missing} --out {new}.csv", ["{missing}"]),
+    ("predict {rec} --model {file} --out {new}.csv", ["{file}"]),
 ]
 
 

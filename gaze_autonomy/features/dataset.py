@@ -222,7 +222,7 @@ def trial_folders(data_dir: Path) -> list[Path]:
     if (data_dir / META_FILE).is_file():
         return [data_dir]
     if not data_dir.is_dir():
-        raise RecordingError(f"{data_dir}: not a folder of recording@1 trials")
+        raise RecordingError(f"{data_dir}: not a folder; must be a folder of recording@1 trials")
     return sorted(p for p in data_dir.iterdir() if (p / META_FILE).is_file())
 
 
@@ -263,7 +263,7 @@ def load_trials(
         raise RecordingError(
             f"{data_dir}: no trial of activity {allowed(by_name)}"
             + (f" and subject {allowed(subjects)}" if subjects is not None else "")
-            + f" among {len(folders)} recording folders"
+            + f" among {len(folders)} recording folders; it must hold at least one"
         )
     out = []
     for folder, activity in tqdm(chosen, desc="features", unit="trial", disable=not progress):

@@ -80,7 +80,7 @@ def measure(steps: int = 1200, cpu: bool = False) -> dict[str, list[float]]:
     if cpu:
         bench.time = type("ThreadClock", (), {"perf_counter_ns": staticmethod(time.thread_time_ns)})
     config = GazeConfig()
-    recording, targets = bench._workload(60.0)
+    recording, targets = bench.bench_workload(60.0)
     p50 = {k: [] for k in VARIANTS}
     try:
         bench._step_times_us(recording, targets, config, steps)  # warm-up

@@ -18,7 +18,10 @@ def _train_command(args) -> str:
 
 def _cmd_train(args) -> int:
     from gaze_autonomy.features.config import FeatureConfig, parse_features
+    from gaze_autonomy.io_atomic import check_output_dir
     from gaze_autonomy.recognition.training import TrainConfig, summarize_run, train_run
+
+    check_output_dir(Path(args.out), "--out")  # before the training, not after it
 
     feature_config = FeatureConfig(features=parse_features(args.features),
                                    window_steps=args.window)
@@ -35,7 +38,10 @@ def _cmd_train(args) -> int:
 
 
 def _cmd_predict(args) -> int:
+    from gaze_autonomy.io_atomic import check_output_file
     from gaze_autonomy.recognition.predict import predict_recording, summarize_prediction
+
+    check_output_file(Path(args.out), "--out")
 
     trial, pred = predict_recording(
         Path(args.recording), Path(args.out), Path(args.model) if args.model else None,
