@@ -533,6 +533,13 @@ COMMAND_CASES = [
     ("train --data {rec} --out {new} --window 0", ["window"]),
     ("train --data {rec} --out {new} --lr nan", ["lr"]),
     ("train --data {rec} --out {new} --features nonsense", ["nonsense"]),
+    ("operator-stats --out {folder}", ["{folder}"]),
+    ("operator-stats --out {under_file}", ["{file}"]),
+    ("operator-stats --out {ro}/o.json", ["{ro}"]),
+    ("operator-stats --out {new}.json --operators 0", ["--operators"]),
+    ("operator-stats --out {new}.json --activities make_tea", ["make_tea"]),
+    ("operator-stats --out {new}.json --duration nan", ["duration"]),
+    ("operator-stats --out {new}.json --corpus {missing}", ["{missing}"]),
     # predict looks for its model first (none is bundled yet), so each names a --model.
     ("predict {missing} --model {folder} --out {new}.csv", ["{folder}", "{missing}"]),
     ("predict {rec} --model {missing} --out {new}.csv", ["{missing}"]),

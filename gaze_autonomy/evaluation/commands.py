@@ -3,6 +3,7 @@
 ``evaluate`` (the paper's offline protocol)."""
 
 import json
+import math
 import shlex
 from pathlib import Path
 
@@ -71,6 +72,12 @@ def run_operator_stats(
     check_output_file(Path(out), "--out")
     if operators < 1:
         raise ConfigError(f"--operators is {operators}; allowed: 1 or more")
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        raise ConfigError(f"--duration is {duration_s}; allowed: a finite number of seconds > 0")
+    if corpus_dir is not None:  # before the operators run, not after
+        from gaze_autonomy.evaluation.corpus_stats import recording_folders
+
+        recording_folders(Path(corpus_dir))
     runs = operator_runs(activities, operators, seed, corpus_seed, progress, duration_s)
     operator = operator_eye_movements(runs)
     if corpus_dir is None:
