@@ -540,6 +540,8 @@ COMMAND_CASES = [
     ("operator-stats --out {new}.json --activities make_tea", ["make_tea"]),
     ("operator-stats --out {new}.json --duration nan", ["duration"]),
     ("operator-stats --out {new}.json --corpus {missing}", ["{missing}"]),
+    ("evaluate --data {missing} --out {new}", ["{missing}"]),
+    ("evaluate --data {file} --out {new}", ["{file}"]),
     # predict looks for its model first (none is bundled yet), so each names a --model.
     ("predict {missing} --model {folder} --out {new}.csv", ["{folder}", "{missing}"]),
     ("predict {rec} --model {missing} --out {new}.csv", ["{missing}"]),
