@@ -77,3 +77,17 @@ def test_refusals_name_what_differs(run, tmp_path):
         load_run(tmp_path)
     with pytest.raises(RecognitionError, match="this model takes"):
         load_run(out).predict_proba(np.zeros((2, 75, 20), np.float32))
+
+
+def test_the_inference_path_is_forward_in_eval_mode(run):
+    import torch
+
+    ws, trained, _ = run
+    x = torch.from_numpy(ws.x(np.arange(40)))
+    model = trained.model.eval()
+    with torch.inference_mode():
+        logits, _ = model(x)
+        np.testing.assert_allclose(model.probabilities(x).numpy(),
+                                   torch.softmax(logits, -1).numpy(), atol=1e-7)
+    n = model.n_params()
+    assert 20_000 < n < 40_000  # LSTM 64 over 25 inputs, 3 × dense 30, 16 outputs

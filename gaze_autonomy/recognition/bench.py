@@ -22,7 +22,9 @@ the network is the bundled model when it is there, else an untrained one of the 
   ``loso_10_folds_min`` is ten folds on two such processes at once.
 
 On a shared machine other processes inflate whole stretches of time; the figures are those
-of the run, and ``*_best_block`` medians of the quietest 600-step block are given beside.
+of the run, and ``*_best_block`` medians of the quietest 600-step block are given beside, and
+``pipeline_step_cpu_us_*`` / ``recogniser_step_cpu_us_*``: the same steps in this thread's
+CPU time (``time.thread_time_ns``), which leaves out the time the thread waited for a core.
 """
 
 import time
@@ -73,14 +75,14 @@ def _step_figures(figures: dict, quick: bool) -> None:
     window_port = pipe.extractor.GetOutputPort("window")
     shape = (1, trained.feature_config.window_steps, trained.feature_config.n_features)
     n = len(recording.gaze.t_s) - 1
-    step, rec_us, ex_us, torch_us = [], [], [], []
+    step, rec_us, ex_us, torch_us, step_cpu, rec_cpu = [], [], [], [], [], []
     model = trained.model.eval()
     for k in range(n):
-        t0 = time.perf_counter_ns()
+        c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
         simulator.AdvanceTo(k * pipe.period_s + pipe.period_s / 2)
-        t1 = time.perf_counter_ns()
+        c1, t1 = time.thread_time_ns(), time.perf_counter_ns()
         pipe.recogniser.EvalUniquePeriodicDiscreteUpdate(rec_ctx)
-        t2 = time.perf_counter_ns()
+        c2, t2 = time.thread_time_ns(), time.perf_counter_ns()
         pipe.extractor.EvalUniquePeriodicDiscreteUpdate(ex_ctx)
         t3 = time.perf_counter_ns()
         window = window_port.Eval(ex_ctx)
@@ -94,9 +96,12 @@ def _step_figures(figures: dict, quick: bool) -> None:
             step.append((t1 - t0) / 1e3)
             rec_us.append((t2 - t1) / 1e3)
             ex_us.append((t3 - t2) / 1e3)
+            step_cpu.append((c1 - c0) / 1e3)
+            rec_cpu.append((c2 - c1) / 1e3)
     warm = 60  # the first second: caches, oneDNN primitive creation
     for name, values in (("pipeline_step", step), ("recogniser_step", rec_us),
-                         ("features_step", ex_us), ("torch_call", torch_us)):
+                         ("features_step", ex_us), ("torch_call", torch_us),
+                         ("pipeline_step_cpu", step_cpu), ("recogniser_step_cpu", rec_cpu)):
         _percentiles(figures, name, np.array(values[warm:]))
     figures["recogniser_bench_model"] = which
     figures["recogniser_bench_steps"] = len(step) - warm

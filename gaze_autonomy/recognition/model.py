@@ -65,5 +65,17 @@ class Recogniser(nn.Module):
         loss = None if targets is None else F.cross_entropy(logits, targets, weight=weight)
         return logits, loss
 
+    def probabilities(self, x: torch.Tensor) -> torch.Tensor:
+        """Inference: x (B, w, F) raw windows → pair probabilities (B, C), as ``forward`` in
+        eval mode followed by a softmax, with the functional calls only (each module call
+        costs tens of µs of Python, which the one-window online step notices)."""
+        z = (x - self.feature_mean) / self.feature_std  # (B, w, F)
+        _, (h, _) = self.lstm(z)
+        y = h[-1]  # (B, H); dropout is the identity in eval mode
+        for layer in self.dense:
+            y = F.relu(F.linear(y, layer.weight, layer.bias))  # (B, dense)
+        logits = F.linear(y, self.head.weight, self.head.bias)
+        return torch.softmax(logits.masked_fill(~self.class_mask, float("-inf")), dim=-1)
+
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())

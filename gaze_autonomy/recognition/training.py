@@ -96,8 +96,8 @@ class TrainedRecogniser:
         out = []
         with torch.inference_mode():
             for s in range(0, len(X), batch):
-                logits, _ = self.model(torch.from_numpy(np.ascontiguousarray(X[s : s + batch])))
-                out.append(torch.softmax(logits, dim=-1).numpy())
+                x = torch.from_numpy(np.ascontiguousarray(X[s : s + batch]))
+                out.append(self.model.probabilities(x).numpy())
         n_classes = len(self.class_names)
         return np.concatenate(out) if out else np.zeros((0, n_classes), np.float32)
 

@@ -1,0 +1,28 @@
+"""The bundled recogniser (models/recogniser): it loads, matches the paper's features and all
+shipped activities, and is what predict uses without --model."""
+
+import numpy as np
+
+from gaze_autonomy.activity_objects import activity_names
+from gaze_autonomy.features.config import FeatureConfig
+from gaze_autonomy.recognition.predict import default_model_dir, predict_recording
+from gaze_autonomy.recognition.training import load_run
+
+
+def test_the_bundled_model_is_the_paper_s_network_on_every_activity():
+    trained = load_run(default_model_dir(), expect_features=FeatureConfig(),
+                       expect_activities=activity_names())
+    assert trained.n_windows > 50_000
+    assert trained.history["loss"][-1] < trained.history["loss"][0]
+    assert "--activities all --epochs 20" in (default_model_dir() / "card.json").read_text()
+    assert (default_model_dir() / "README.md").is_file()
+
+
+def test_predict_uses_the_bundled_model_by_default(tiny_corpus, tmp_path):
+    trial_dir = sorted(tiny_corpus.iterdir())[0]
+    trial, pred = predict_recording(trial_dir, tmp_path / "p.csv")
+    scored = (trial.label >= 0) & pred.valid
+    # Seed 0 makes this trial the same bytes as the default corpus's, which the model was
+    # trained on: this checks that predict runs that model, not how well it generalises.
+    assert np.mean(pred.verb[scored] == trial.label[scored] // 4) > 0.4
+    assert np.mean(pred.target[scored] == trial.label[scored] % 4) > 0.4
