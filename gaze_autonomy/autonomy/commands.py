@@ -47,9 +47,12 @@ def format_table(run) -> str:
             f"{r.plan_ms:>7.0f}")
         if not r.post_condition_met:
             lines.append(f"    {r.detail}")
+    violations = {k: n for k, n in run.safety_violations.items() if n}
     lines.append(f"{len(run.records)} of {run.steps} primitives run; success: {run.success}; "
                  f"simulated {run.sim_time_s:.1f} s in {run.wall_time_s:.1f} s; "
-                 f"safety monitor: pending (violations not counted)")
+                 f"safety violations: {violations or 'none'}")
+    for event in run.safety_events:
+        lines.append(f"    safety: {event}")
     return "\n".join(lines)
 
 

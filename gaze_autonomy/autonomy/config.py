@@ -34,7 +34,11 @@ class ExecutorConfig:
     confirm_required: bool = False
     period_s: float = 0.01
     allow_retarget: bool = True
-    max_tool_speed_m_s: float = 0.25
+    max_tool_speed_m_s: float = 0.22
+    # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
+    # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).
+    joint_velocity_fraction: float = 0.5
+    max_joint_acceleration_rad_s2: float = 4.0
 
 
 @dataclass
@@ -110,7 +114,9 @@ def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -
     for key in ("dwell_s",):
         if getattr(config, key) < 0:
             fail(key, f"is {getattr(config, key)}; expected >= 0")
-    for key in ("period_s", "max_tool_speed_m_s"):
+    if not 0.0 < config.joint_velocity_fraction <= 1.0:
+        fail("joint_velocity_fraction", f"is {config.joint_velocity_fraction}; expected in (0, 1]")
+    for key in ("period_s", "max_tool_speed_m_s", "max_joint_acceleration_rad_s2"):
         if getattr(config, key) <= 0:
             fail(key, f"is {getattr(config, key)}; expected > 0")
 

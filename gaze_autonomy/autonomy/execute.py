@@ -7,9 +7,9 @@ after the other: each step's pair gets probability 1 until the executor reports 
 primitive (done, aborted or refused), then nothing for a short gap (the pair falls below
 threshold - hysteresis, as a recogniser's would between primitives).
 
-Safety monitor: PENDING. The executor's commands go straight to the station until helper
-S's ``autonomy/safety.py`` ``SafetyMonitor`` lands; ``safety_violations`` is reported as None
-meanwhile.
+A ``SafetyMonitor`` (autonomy/safety.py) watches the station; its latched stop is the
+executor's ``safety_stop`` (the executor aborts with a jerk-limited stop and the run ends),
+and its violation counts are the run's ``safety_violations``.
 """
 
 import time
@@ -26,6 +26,11 @@ from gaze_autonomy.autonomy.config import (
 )
 from gaze_autonomy.autonomy.executor import TARGET_SLOTS, PrimitiveExecutor
 from gaze_autonomy.autonomy.primitives import TABLE, PrimitivePlanner
+from gaze_autonomy.autonomy.safety import (
+    add_safety_monitor,
+    load_safety_config,
+    violation_counts_by_label,
+)
 from gaze_autonomy.autonomy.world import PlanningWorld
 from gaze_autonomy.recording.types import VERBS
 from gaze_autonomy.scene.scenario import Scenario, object_poses
@@ -53,26 +58,26 @@ class ExecuteRun:
     steps: int
     sim_time_s: float
     wall_time_s: float
-    safety_violations: object = None
-    notes: list = field(default_factory=list)
+    # Violation onsets by kind (the safety monitor's counts), and the events themselves.
+    safety_violations: dict = field(default_factory=dict)
+    safety_events: list = field(default_factory=list)
 
     @property
     def success(self) -> bool:
-        return (len(self.records) == self.steps and
-                all(r.outcome == "done" and r.post_condition_met for r in self.records))
+        return (len(self.records) == self.steps and not any(self.safety_violations.values())
+                and all(r.outcome == "done" and r.post_condition_met for r in self.records))
 
     def to_json(self) -> dict:
         return {
             "scenario": self.scenario,
             "success": self.success,
             "safety_violations": self.safety_violations,
-            "safety_monitor": "pending: autonomy/safety.py SafetyMonitor not yet in the diagram",
+            "safety_events": self.safety_events,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             "steps": self.steps,
             "primitives": [_finite_or_none({**_record_fields(r), "label": r.label})
                            for r in self.records],
-            "notes": self.notes,
         }
 
 
@@ -87,8 +92,8 @@ def _finite_or_none(record: dict) -> dict:
 
 
 def build_execute_diagram(scenario: Scenario, config: ExecutorConfig | None = None,
-                          meshcat=None, affordances=None):
-    """Station + executor; returns ``(diagram, station, executor, handles)``."""
+                          meshcat=None, affordances=None, safety_config=None):
+    """Station + executor + safety monitor; returns ``(diagram, station, executor, handles)``."""
     config = config or load_executor_config()
     builder = DiagramBuilder()
     station, handles = build_station(scenario, meshcat=meshcat)
@@ -107,6 +112,12 @@ def build_execute_diagram(scenario: Scenario, config: ExecutorConfig | None = No
                     station.GetInputPort("gripper.command"))
     builder.Connect(executor.GetOutputPort("grasp_command"),
                     station.GetInputPort("grasp.command"))
+    monitor = add_safety_monitor(builder, station, handles,
+                                 executor.GetOutputPort("arm_desired_state"),
+                                 safety_config or load_safety_config())
+    builder.Connect(monitor.GetOutputPort("stop"), executor.GetInputPort("safety_stop"))
+    builder.ExportOutput(monitor.GetOutputPort("violation_counts"), "safety.violation_counts")
+    builder.ExportOutput(monitor.GetOutputPort("events"), "safety.events")
     for name in ("pair_probabilities", "target_names", "subverb", "gaze_point", "buttons"):
         builder.ExportInput(executor.GetInputPort(name), f"intent.{name}")
     for name in ("mode", "current_primitive", "last_refusal", "records"):
@@ -175,8 +186,11 @@ def run_intent(scenario: Scenario, steps: list[IntentStep], meshcat=None, config
         held = _held_after(step, last, held)
         if stop_on_failure and not (last.outcome == "done" and last.post_condition_met):
             break
+    counts = violation_counts_by_label(diagram.GetOutputPort("safety.violation_counts").Eval(
+        context))
+    events = [e.as_dict() for e in diagram.GetOutputPort("safety.events").Eval(context)]
     return ExecuteRun(scenario.name, records, len(steps), context.get_time(),
-                      time.perf_counter() - start)
+                      time.perf_counter() - start, counts, events)
 
 
 def _held_after(step: IntentStep, record, held: str) -> str:

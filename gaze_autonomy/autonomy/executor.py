@@ -144,6 +144,8 @@ class PrimitiveExecutor(LeafSystem):
       - ``body_poses`` (abstract): the station plant's body poses.
       - ``arm_state`` (14), ``gripper_state`` (2), ``grasp_state`` (1): the station's.
       - ``buttons`` (3): confirm, veto, stop (pressed > 0.5).
+      - ``safety_stop`` (1, optional): a safety monitor's latched stop (> 0.5 acts as the stop
+        button, held); unconnected means no monitor.
     Output ports:
       - ``arm_desired_state`` (14), ``gripper_command`` (1), ``grasp_command`` (1): to the
         station (or through a safety monitor).
@@ -177,6 +179,7 @@ class PrimitiveExecutor(LeafSystem):
         self._gripper = self.DeclareVectorInputPort("gripper_state", 2)
         self._grasp = self.DeclareVectorInputPort("grasp_state", 1)
         self._buttons = self.DeclareVectorInputPort("buttons", 3)
+        self._safety_stop = self.DeclareVectorInputPort("safety_stop", 1)
 
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(ExecutorState(hold_q=q0)))
@@ -255,6 +258,8 @@ class PrimitiveExecutor(LeafSystem):
     def _next_state(self, context, state: ExecutorState) -> ExecutorState:
         t = context.get_time()
         buttons = np.asarray(self._buttons.Eval(context)) > 0.5
+        safety_stop = (self._safety_stop.HasValue(context)
+                       and self._safety_stop.Eval(context)[0] > 0.5)
         probabilities = self._probability_dict(context)
         X_WO, held, held_index, _ = self._observe(context)
         q = np.asarray(self._arm.Eval(context)[:7])
@@ -287,7 +292,7 @@ class PrimitiveExecutor(LeafSystem):
             retargetable = state.plan.stages[state.stage].retargetable
         new_modes = advance(modes, ModeInputs(
             t_s=t, probabilities=probabilities, confirm=bool(buttons[0]), veto=bool(buttons[1]),
-            stop=bool(buttons[2]), plan_ok=plan_ok, plan_reason=plan_reason,
+            stop=bool(buttons[2] or safety_stop), plan_ok=plan_ok, plan_reason=plan_reason,
             execution=execution, execution_reason=execution_reason, retargetable=retargetable,
         ), self._config)
         state = replace(state, modes=new_modes)

@@ -23,7 +23,7 @@ The primitives (see autonomy/README.md for the geometry and why):
 """
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -47,19 +47,26 @@ from gaze_autonomy.autonomy.trajectory import (
 )
 from gaze_autonomy.autonomy.world import PlanningWorld, WorldSnapshot
 from gaze_autonomy.errors import allowed
-from gaze_autonomy.scene.arm import GRIPPER_STROKE_M
+from gaze_autonomy.scene.arm import GRIPPER_STROKE_M, JERK_RAMP_TIME_S
 from gaze_autonomy.scene.catalogue import SUPPORT_SURFACE_NAME, TABLE_TOP_SIZE_M, object_spec
 
 VERBS = ("reach", "move", "set_down", "manipulate")
 TABLE = SUPPORT_SURFACE_NAME
 
 PRE_GRASP_M = 0.08           # pre-grasp distance back along the approach axis
+# Tolerances of the via poses of a transit (only where it ends matters).
+VIA_TOL_M = 0.01
+VIA_TOL_RAD = np.deg2rad(5.0)
+GOAL_TOL_RAD = np.deg2rad(1.0)  # orientation tolerance of a carried object's goal pose
 CARRY_MARGIN_M = 0.05        # carried object's lowest point above the tallest other object
 TRANSIT_CLEARANCE_M = 0.008  # IK clearance of transit goals
 CONTACT_CLEARANCE_M = 0.0005  # IK clearance of goals next to what they touch
 PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is refused
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
+# How far from upright a set-down object may be released (it settles onto its feet).
+SET_DOWN_TILT_RAD = np.deg2rad(4.0)
 SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
+SET_DOWN_CANDIDATES = 8      # (spot, yaw) candidates tried, nearest the gaze point first
 TABLE_EDGE_MARGIN_M = 0.03
 SPOON_DEPTH_BELOW_RIM_M = 0.04
 SPOON_TILT_RAD = np.deg2rad(30.0)
@@ -77,9 +84,12 @@ SPRAY_HOLD_S = 1.0
 ABOVE_SEAT_M = 0.03
 TWIST_RAD = np.deg2rad(30.0)
 TWIST_STEP_RAD = np.deg2rad(10.0)
-UNSCREW_RAD = np.deg2rad(-60.0)
+UNSCREW_RAD = np.deg2rad(-40.0)
 LIFT_OFF_M = 0.05
 SEATED_TOL_M = 0.004
+# IK tolerances while a lid's skirt or plug is around its container's mouth.
+SEATED_IK_TOL_M = 0.0003
+SEATED_IK_TOL_RAD = np.deg2rad(0.3)
 GRIP_CLOSED_M = 0.0          # commanded width while holding (the fingers squeeze)
 CLOSE_TIMEOUT_S = 2.5
 RELEASE_TIMEOUT_S = 1.5
@@ -129,6 +139,10 @@ class Plan:
     ik_attempts: int
     min_clearance_m: float
     plan_ms: float = 0.0
+    # IK goals posed while planning, and how many of them were solved (candidate goals that
+    # could not be reached count as posed and unsolved).
+    ik_goals: int = 0
+    ik_solved: int = 0
 
     @property
     def planned_s(self) -> float:
@@ -141,10 +155,23 @@ class Refusal:
     reason: str
     ik_attempts: int = 0
     plan_ms: float = 0.0
+    ik_goals: int = 0
+    ik_solved: int = 0
 
 
 class _Refuse(Exception):
     pass
+
+
+def executor_limits(config: ExecutorConfig) -> JointLimits:
+    """The joint limits the planner keeps to: Kinova's planning set, its velocities scaled by
+    ``joint_velocity_fraction``, accelerations capped at ``max_joint_acceleration_rad_s2``
+    (jerk keeping its 0.1 s ramp), for the station's controller to track them closely."""
+    limits = gen3_planning_limits()
+    acceleration = np.minimum(limits.acceleration, config.max_joint_acceleration_rad_s2)
+    return replace(limits, velocity=limits.velocity * config.joint_velocity_fraction,
+                   acceleration=acceleration,
+                   jerk=np.minimum(limits.jerk, acceleration / JERK_RAMP_TIME_S))
 
 
 class PrimitivePlanner:
@@ -155,25 +182,28 @@ class PrimitivePlanner:
                  seed: int = 0):
         self.world = world
         self.affordances = affordances
-        self.max_tool_speed_m_s = (config or ExecutorConfig()).max_tool_speed_m_s
-        self.limits = limits or gen3_planning_limits()
+        config = config or ExecutorConfig()
+        self.max_tool_speed_m_s = config.max_tool_speed_m_s
+        self.limits = limits or executor_limits(config)
         self.q_home = np.asarray(world.scenario.q_home_rad, dtype=float)
         self.table_z = float(world.scenario.table.xyz[2])
         self.table_center = np.asarray(world.scenario.table.xyz[:2], dtype=float)
         self._rng_seed = seed
-        self._attempts = 0
+        self._attempts = self._goals = self._solved = 0
 
     # --- public -------------------------------------------------------------------------------
     def plan(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
         """A ``Plan`` for ``request`` from ``snapshot``, or a ``Refusal`` with its reason."""
         start = time.perf_counter()
-        self._attempts = 0
+        self._attempts = self._goals = self._solved = 0
         try:
             self._check_request(snapshot, request)
             plan = getattr(self, f"_plan_{request.verb}")(snapshot, request)
         except (_Refuse, PlanningError) as e:
-            return Refusal(request, str(e), self._attempts, (time.perf_counter() - start) * 1e3)
-        plan.ik_attempts = self._attempts
+            return Refusal(request, str(e), self._attempts, (time.perf_counter() - start) * 1e3,
+                           self._goals, self._solved)
+        plan.ik_attempts, plan.ik_goals, plan.ik_solved = (self._attempts, self._goals,
+                                                           self._solved)
         plan.plan_ms = (time.perf_counter() - start) * 1e3
         return plan
 
@@ -208,6 +238,8 @@ class PrimitivePlanner:
     def _ik(self, scene, goal: IkGoal, q_prev, q_start, raise_on_fail=True):
         result = solve_ik(scene, goal, self._seeds(q_prev, q_start))
         self._attempts += result.attempts
+        self._goals += 1
+        self._solved += int(result.success)
         if not result.success and raise_on_fail:
             raise _Refuse(f"no IK solution: {result.reason}")
         return result
@@ -281,7 +313,7 @@ class PrimitivePlanner:
         return max(tops) + CARRY_MARGIN_M - geo.lowest_z(held, geo.X(R_WO))
 
     def _carry(self, scene, snapshot, start: JointState, X_WO_goal, ignore_start=(),
-               ignore_goal=(), goal_clearance=TRANSIT_CLEARANCE_M):
+               ignore_goal=(), goal_clearance=TRANSIT_CLEARANCE_M, goal_tol_rad=GOAL_TOL_RAD):
         """Lift the held object, transit above the goal, descend onto it: stages and clearance.
 
         Straight lines throughout (IK every 2-5 cm, each seeded by the last one).
@@ -304,14 +336,18 @@ class PrimitivePlanner:
         stages, clearances = [], []
         # The goal itself first: an unreachable goal is refused before the way is planned.
         final = self._pose_goals("goal", held, [X_WO_goal], goal_clearance, ignore_goal,
-                                 tol_m=0.001, tol_rad=np.deg2rad(1.0))
+                                 tol_m=0.001, tol_rad=goal_tol_rad)
         q_goal = self._ik(scene, final[0], start.q, start.q).q
         q_lift = self._ik_chain(scene, self._pose_goals("lift", held, lift, CONTACT_CLEARANCE_M,
                                                         ignore_start), start.q)
-        q_transit = self._ik_chain(scene, self._pose_goals("carry", held, transit,
-                                                           TRANSIT_CLEARANCE_M), q_lift[-1])
+        q_transit = self._ik_chain(scene, self._pose_goals(
+            "carry", held, transit[:-1], TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M,
+            tol_rad=VIA_TOL_RAD) + self._pose_goals("above goal", held, transit[-1:],
+                                                    TRANSIT_CLEARANCE_M), q_lift[-1])
         q_down = self._ik_chain(scene, self._pose_goals("descend", held, descend[:-1],
-                                                        CONTACT_CLEARANCE_M, ignore_goal),
+                                                        CONTACT_CLEARANCE_M, ignore_goal,
+                                                        tol_rad=max(goal_tol_rad,
+                                                                    DEFAULT_ANGLE_TOL_RAD)),
                                 q_transit[-1]) + [self._ik(scene, final[0], q_goal, q_goal).q]
         state = start
         for label, qs, ignore in (("lift", q_lift, ignore_start), ("transit", q_transit, ()),
@@ -343,42 +379,42 @@ class PrimitivePlanner:
             X_WF = X_WO @ geo.frame_in_object(target, frame)
             X_pre = X_WF @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
             try:
-                pre = self._ik(scene, pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
-                                                min_distance_m=TRANSIT_CLEARANCE_M),
-                               snapshot.q, snapshot.q).q
+                # The pre-grasp itself first: an unreachable one is refused at once.
+                self._ik(scene, pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
+                                          min_distance_m=TRANSIT_CLEARANCE_M),
+                         snapshot.q, snapshot.q)
+                transit, c1 = self._reach_transit(scene, start, X_pre, frame)
+                q_pre = transit.final.q
                 line = geo.interpolate_poses(X_pre, X_WF, 0.02)
                 approach = self._ik_chain(scene, self._pose_goals(
                     f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M) + [
                     pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
                               tol_rad=np.deg2rad(1.0), min_distance_m=CONTACT_CLEARANCE_M)],
-                    pre)
+                    q_pre)
+                approach_traj, c2 = self._trajectory(scene, transit.final, approach,
+                                                     smooth=True, label="approach")
             except _Refuse as e:
                 reasons.append(f"{frame}: {e}")
                 continue
-            stages, clearance = self._reach_stages(scene, start, pre, approach, target)
-            post = PostCondition("grasped", target)
-            return Plan(request, "", "", stages, post, 0, clearance)
+            stages = [
+                Stage("transit", "motion", transit, GRIPPER_STROKE_M, retargetable=True),
+                Stage("approach", "motion", approach_traj, GRIPPER_STROKE_M),
+                Stage("close", "close", None, GRIP_CLOSED_M, grasp_target=target,
+                      timeout_s=CLOSE_TIMEOUT_S),
+            ]
+            return Plan(request, "", "", stages, PostCondition("grasped", target), 0,
+                        min(c1, c2))
         raise _Refuse(f"reach {target}: " + "; ".join(reasons))
 
-    def _reach_stages(self, scene, start, q_pre, approach, target):
-        try:
-            transit, c1 = self._trajectory(scene, start, [q_pre], label="transit")
-        except _Refuse:
-            # Over the top: up from where the gripper is, then down onto the pre-grasp.
-            X_up = geo.translated(scene.X_WG(start.q), (0, 0, 0.12))
-            X_pre_up = geo.translated(scene.X_WG(q_pre), (0, 0, 0.12))
-            vias = self._ik_chain(scene, self._pose_goals("over", GRIPPER, [X_up, X_pre_up],
-                                                          TRANSIT_CLEARANCE_M), start.q)
-            transit, c1 = self._trajectory(scene, start, [*vias, q_pre], label="transit")
-        approach_traj, c2 = self._trajectory(scene, transit.final, approach, smooth=True,
-                                             label="approach")
-        stages = [
-            Stage("transit", "motion", transit, GRIPPER_STROKE_M, retargetable=True),
-            Stage("approach", "motion", approach_traj, GRIPPER_STROKE_M),
-            Stage("close", "close", None, GRIP_CLOSED_M, grasp_target=target,
-                  timeout_s=CLOSE_TIMEOUT_S),
-        ]
-        return stages, min(c1, c2)
+    def _reach_transit(self, scene, start, X_pre, frame):
+        """To the pre-grasp along a straight line of the gripper (IK every 5 cm, each seeded
+        by the last, so the elbow keeps its side and clears the person's head)."""
+        line = geo.interpolate_poses(scene.X_WG(start.q), X_pre, 0.05, np.deg2rad(15.0))
+        goals = self._pose_goals(f"transit {frame}", GRIPPER, line[:-1], TRANSIT_CLEARANCE_M,
+                                 tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
+        goals += self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:], TRANSIT_CLEARANCE_M)
+        qs = self._ik_chain(scene, goals, start.q)
+        return self._trajectory(scene, start, qs, smooth=True, label="transit")
 
     # --- move ---------------------------------------------------------------------------------
     def _plan_move(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
@@ -498,12 +534,12 @@ class PrimitivePlanner:
         if not spots:
             raise _Refuse("set_down: no free spot on the table near the gaze point "
                           f"{np.round(gaze, 3).tolist()}")
-        for spot, yaw in spots[:4]:
+        for spot, yaw in spots:
             X_goal = geo.X(geo.Rz(yaw), (spot[0], spot[1], self.table_z + SET_DOWN_LIFT_M))
             try:
                 stages, clearance, end = self._carry(
                     scene, snapshot, start, X_goal, self._resting_pairs(snapshot, held),
-                    ((held, TABLE),), goal_clearance=0.001)
+                    ((held, TABLE),), goal_clearance=0.001, goal_tol_rad=SET_DOWN_TILT_RAD)
                 retreat = self._retreat(scene, end, snapshot)
             except _Refuse as e:
                 reasons.append(str(e))
@@ -522,7 +558,8 @@ class PrimitivePlanner:
         return bool(np.all(np.abs(np.asarray(p_xy) - self.table_center) <= half))
 
     def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
-        """Free (spot (x, y), yaw) on the table nearest the gaze point, nearest first.
+        """Free (spot (x, y), yaw) on the table nearest the gaze point, nearest first (each
+        spot with every quarter turn of the object that fits there).
 
         Footprints are the objects' convex hulls seen from above; a spot is free when the
         held object's footprint there lies on the table (with a margin) and keeps
@@ -544,10 +581,9 @@ class PrimitivePlanner:
                 if all(np.min(np.linalg.norm(footprint[:, None] - o[None], axis=2))
                        >= SPOT_MARGIN_M for o in others):
                     spots.append((p, float(yaw)))
-                    break
-            if len(spots) >= 6:
+            if len(spots) >= SET_DOWN_CANDIDATES:
                 break
-        return spots
+        return spots[:SET_DOWN_CANDIDATES]
 
     def _retreat(self, scene, end: JointState, snapshot):
         X_WG = scene.X_WG(end.q)
@@ -597,9 +633,10 @@ class PrimitivePlanner:
         raise _Refuse(f"manipulate {target} holding {held}: no subverb fits the state")
 
     def _held_path(self, scene, start, held, poses, label, smooth=True, ignore=(),
-                   min_distance_m=CONTACT_CLEARANCE_M):
-        qs = self._ik_chain(scene, self._pose_goals(label, held, poses, min_distance_m, ignore),
-                            start.q)
+                   min_distance_m=CONTACT_CLEARANCE_M, tol_m=0.002,
+                   tol_rad=DEFAULT_ANGLE_TOL_RAD):
+        qs = self._ik_chain(scene, self._pose_goals(label, held, poses, min_distance_m, ignore,
+                                                    tol_m, tol_rad), start.q)
         return self._trajectory(scene, start, qs, smooth=smooth, ignore=ignore, label=label)
 
     def _hold_stage(self, label, state: JointState, seconds: float):
@@ -746,15 +783,24 @@ class PrimitivePlanner:
 
     def _manipulate_open(self, scene, snapshot, start, held, target, twist=TWIST_RAD,
                          lift=True, label="open"):
+        """Lift the lid straight off its seat (tight IK tolerances while its skirt or plug is
+        still around the container's mouth), then twist it in the air.
+
+        The twist comes after the lift: a lid twisted on its seat is dragged against the mouth
+        wherever the IK's tolerance lets it stray sideways (0.2-0.5 mm of clearance).
+        """
         X_WL = scene.X_WO(held, snapshot.q)
         ignore = ((held, target),)
-        poses = self._twist_poses(X_WL, twist) if twist else []
-        X_last = poses[-1] if poses else X_WL
         if lift:
-            poses += geo.interpolate_poses(X_last, geo.translated(X_last, (0, 0, LIFT_OFF_M)),
-                                           0.01)
-        trajectory, clearance = self._held_path(scene, start, held, poses, label, ignore=ignore,
-                                                min_distance_m=0.0)
+            X_up = geo.translated(X_WL, (0, 0, LIFT_OFF_M))
+            poses = geo.interpolate_poses(X_WL, X_up, 0.005)
+            X_last = X_up
+        else:
+            poses, X_last = [], X_WL
+        poses += self._twist_poses(X_last, twist) if twist else []
+        trajectory, clearance = self._held_path(
+            scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
+            tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD)
         if lift:
             post = PostCondition("lifted_off", held, target, {"lift_m": LIFT_OFF_M * 0.8})
         else:
@@ -777,14 +823,18 @@ class PrimitivePlanner:
 
     def _manipulate_close(self, scene, snapshot, start, held, target, twist=TWIST_RAD,
                           release=True, lower=True, label="close"):
+        """Twist the lid above its seat, lower it straight on (tight IK tolerances), release
+        it where it sits and retreat. ``lower=False`` twists in place (screw)."""
         X_WL = scene.X_WO(held, snapshot.q)
-        X_seat = self._seat_pose(snapshot, held, target, X_WL)
         ignore = ((held, target),)
-        poses = geo.interpolate_poses(X_WL, X_seat, 0.005) if lower else []
-        if twist:
-            poses += self._twist_poses(poses[-1] if poses else X_WL, twist)
-        trajectory, clearance = self._held_path(scene, start, held, poses, label, ignore=ignore,
-                                                min_distance_m=0.0)
+        poses = self._twist_poses(X_WL, twist) if twist else []
+        if lower:
+            X_from = poses[-1] if poses else X_WL
+            poses += geo.interpolate_poses(
+                X_from, self._seat_pose(snapshot, held, target, X_from), 0.005)
+        trajectory, clearance = self._held_path(
+            scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
+            tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD)
         stages = [self._motion(label, trajectory)]
         if release:
             stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,

@@ -14,10 +14,10 @@ object is held and how, the finger opening.
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
 from pydrake.multibody.tree import JacobianWrtVariable, QuaternionFloatingJoint
 from pydrake.systems.framework import DiagramBuilder
 
@@ -26,8 +26,17 @@ from gaze_autonomy.scene import arm as arm_models
 from gaze_autonomy.scene import controllers, grasping
 from gaze_autonomy.scene.catalogue import SUPPORT_SURFACE_NAME, object_sdf_uri
 from gaze_autonomy.scene.packages import add_to_package_map
-from gaze_autonomy.scene.scenario import Scenario, object_poses, pose_matrix
+from gaze_autonomy.scene.scenario import (
+    Scenario,
+    object_poses,
+    person_head_sphere,
+    pose_matrix,
+)
 
+# The planner keeps the robot (with the held object) this far outside the person's head sphere:
+# the safety monitor's 0.10 m (config/safety.yaml head_clearance) and a 15 mm margin for the
+# arm's tracking between the sampled states.
+HEAD_KEEP_OUT_M = 0.115
 # Pairs farther apart than this are not reported by clearance queries (a clearance reported
 # as this bound means "at least this").
 CLEARANCE_QUERY_M = 0.03
@@ -61,6 +70,11 @@ class PlanningScene:
             plant.world_frame(), self.table_body.body_frame(),
             RigidTransform(pose_matrix(scenario.table)),
         )
+        # The person's head, grown by the keep-out distance: an obstacle like any other.
+        p_WC, radius = person_head_sphere(scenario)
+        plant.RegisterCollisionGeometry(
+            plant.world_body(), RigidTransform(p_WC), Sphere(radius + HEAD_KEEP_OUT_M),
+            "person_head_keep_out", CoulombFriction(0.0, 0.0))
         self.object_names = tuple(p.name for p in scenario.objects)
         self.bodies = {}
         for name in self.object_names:

@@ -13,5 +13,15 @@ confirm_required: false
 period_s: 0.01
 # A reach may be retargeted while it is still in its approach transit.
 allow_retarget: true
-# The tool (gripper grasp frame) speed bound near a person (ISO/TS 15066 reduced speed).
-max_tool_speed_m_s: 0.25
+# The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
+# person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
+# motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
+max_tool_speed_m_s: 0.22
+# Share of Kinova's planning joint velocities (0.8727 rad/s) the planner uses, and a cap on
+# its joint accelerations (rad/s²). The station's controller has no acceleration feedforward:
+# it lags a command by about (kd·v + a)/kp = v/15 s + a/900 s² (kp 900, kd 60). At Kinova's
+# 0.87 rad/s and 9.5 rad/s² (joints 5-7) that is 0.069 rad, over the safety monitor's 0.05 rad
+# tracking bound (measured: 0.052 rad on joint 7 at 0.6 of the velocity); at 0.5 and 4 rad/s²
+# it is 0.034 rad.
+joint_velocity_fraction: 0.5
+max_joint_acceleration_rad_s2: 4.0

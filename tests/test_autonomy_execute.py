@@ -1,0 +1,60 @@
+"""Whole activities in the simulated station: every post-condition met, no safety violation,
+every planned trajectory within the joint limits and the tool-speed bound (slow: minutes)."""
+
+import json
+
+import pytest
+
+from gaze_autonomy.autonomy.commands import format_table, scenario_intent
+from gaze_autonomy.autonomy.config import load_executor_config
+from gaze_autonomy.autonomy.execute import run_intent
+from gaze_autonomy.autonomy.primitives import executor_limits
+from gaze_autonomy.autonomy.trajectory import check_limits
+from gaze_autonomy.autonomy.world import PlanningWorld
+
+pytestmark = pytest.mark.slow
+# The powdered drink exercises every verb and most subverbs (open, stir, scoop, drop, close,
+# pour); the cleaning sponge the cap's unscrew, lift, insert, screw and the spray.
+SCENARIOS = ("powdered_drink", "cleaning_sponge")
+LIMITS = executor_limits(load_executor_config())
+
+
+@pytest.fixture(scope="module", params=SCENARIOS)
+def run(request):
+    scenario, steps = scenario_intent(request.param)
+    return scenario, steps, run_intent(scenario, steps)
+
+
+def test_every_primitive_is_done_with_its_post_condition_met(run):
+    scenario, steps, result = run
+    print(format_table(result))
+    assert len(result.records) == len(steps)
+    assert [(r.verb, r.target) for r in result.records] == [(s.verb, s.target) for s in steps]
+    for record in result.records:
+        assert record.outcome == "done", record
+        assert record.post_condition_met, (record.label, record.detail)
+    assert not any(result.safety_violations.values()), result.safety_events
+    assert result.success
+
+
+def test_every_trajectory_is_within_the_limits_and_the_tool_speed_bound(run):
+    scenario, _, result = run
+    world = PlanningWorld(scenario)
+    for record in result.records:
+        plan = record.plan
+        scene = world.scene(plan.held)
+        for stage in plan.stages:
+            if stage.trajectory is None:
+                continue
+            assert check_limits(stage.trajectory, LIMITS) == [], (record.label, stage.label)
+            _, q, v, _ = stage.trajectory.sample(0.02)
+            assert scene.tool_speed_m_s(q, v).max() <= 0.25, (record.label, stage.label)
+
+
+def test_the_json_report_has_success_violations_and_primitives(run):
+    _, steps, result = run
+    report = json.loads(json.dumps(result.to_json()))
+    assert report["success"] is True
+    assert set(report["safety_violations"]) >= {"tool_speed", "head_clearance"}
+    assert len(report["primitives"]) == len(steps)
+    assert all(p["post_condition_met"] for p in report["primitives"])
