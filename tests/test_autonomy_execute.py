@@ -13,9 +13,9 @@ from gaze_autonomy.autonomy.trajectory import check_limits
 from gaze_autonomy.autonomy.world import PlanningWorld
 
 pytestmark = pytest.mark.slow
-# The powdered drink exercises every verb and most subverbs (open, stir, scoop, drop, close,
-# pour); the cleaning sponge the cap's unscrew, lift, insert, screw and the spray.
-SCENARIOS = ("powdered_drink", "cleaning_sponge")
+# One whole activity (17 primitives: reach, move, set down, open, scoop, drop, stir, close);
+# `gaze-autonomy execute` runs the other two (see autonomy/README.md for their results).
+SCENARIOS = ("instant_coffee",)
 LIMITS = executor_limits(load_executor_config())
 
 

@@ -54,9 +54,16 @@ VERBS = ("reach", "move", "set_down", "manipulate")
 TABLE = SUPPORT_SURFACE_NAME
 
 PRE_GRASP_M = 0.08           # pre-grasp distance back along the approach axis
+# ... and nearer ones where the arm cannot reach that far back (a cap low on the table).
+PRE_GRASP_CANDIDATES_M = (PRE_GRASP_M, 0.05)
+# Orientation tolerances of the pre-grasp and approach (vias) and of the grasp itself (the
+# grasp controller attaches within 20°; the approach converges on the frame).
+PRE_GRASP_TOL_RAD = np.deg2rad(5.0)
+GRASP_TOL_RAD = np.deg2rad(3.0)
+TRANSIT_RISE_M = 0.12       # a reach transit's detour height when the direct line fails
 # Tolerances of the via poses of a transit (only where it ends matters).
-VIA_TOL_M = 0.01
-VIA_TOL_RAD = np.deg2rad(5.0)
+VIA_TOL_M = 0.02
+VIA_TOL_RAD = np.deg2rad(15.0)
 GOAL_TOL_RAD = np.deg2rad(1.0)  # orientation tolerance of a carried object's goal pose
 CARRY_MARGIN_M = 0.05        # carried object's lowest point above the tallest other object
 TRANSIT_CLEARANCE_M = 0.008  # IK clearance of transit goals
@@ -79,8 +86,10 @@ POUR_TILT_RAD = {"pitcher": np.deg2rad(60.0), "spray_bottle": np.deg2rad(75.0)}
 POUR_POINT = {"pitcher": ("spout", (-1.0, 0.0, 0.0)), "spray_bottle": ("lid_seat", (1.0, 0, 0))}
 POUR_HOLD_S = 0.8
 POUR_ABOVE_RIM_M = 0.03
-SPRAY_DISTANCE_M = 0.20
+SPRAY_DISTANCES_M = (0.25, 0.20, 0.15)
 SPRAY_HOLD_S = 1.0
+# How far the aimed bottle may turn from facing the target (the spray tilt then aims it).
+AIM_TOL_RAD = np.deg2rad(8.0)
 ABOVE_SEAT_M = 0.03
 TWIST_RAD = np.deg2rad(30.0)
 TWIST_STEP_RAD = np.deg2rad(10.0)
@@ -198,7 +207,12 @@ class PrimitivePlanner:
         self._attempts = self._goals = self._solved = 0
         try:
             self._check_request(snapshot, request)
-            plan = getattr(self, f"_plan_{request.verb}")(snapshot, request)
+            # A lid resting on the held container rides along with it (in the simulation by
+            # contact); the planner, which leaves it where it was, does not let it collide.
+            riders = [(name, "*") for name in self._riders(snapshot)]
+            with self.world.scene(snapshot.held).ignoring(riders), \
+                    self.world.scene("").ignoring(riders):
+                plan = getattr(self, f"_plan_{request.verb}")(snapshot, request)
         except (_Refuse, PlanningError) as e:
             return Refusal(request, str(e), self._attempts, (time.perf_counter() - start) * 1e3,
                            self._goals, self._solved)
@@ -206,6 +220,14 @@ class PrimitivePlanner:
                                                            self._solved)
         plan.plan_ms = (time.perf_counter() - start) * 1e3
         return plan
+
+    def _riders(self, snapshot):
+        """Lids and caps seated on the held object."""
+        if not snapshot.held:
+            return []
+        return [name for name in snapshot.object_poses_W
+                if object_spec(name).fits_on == snapshot.held
+                and self._seated(snapshot, name, snapshot.held)]
 
     # --- checks -------------------------------------------------------------------------------
     def _check_request(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
@@ -375,21 +397,25 @@ class PrimitivePlanner:
         start = self._start_state(snapshot)
         X_WO = snapshot.object_poses_W[target]
         reasons = []
-        for frame in geo.grasp_frame_names(target):
+        candidates = [(frame, back) for frame in geo.grasp_frame_names(target)
+                      for back in PRE_GRASP_CANDIDATES_M]
+        for frame, back in candidates:
             X_WF = X_WO @ geo.frame_in_object(target, frame)
-            X_pre = X_WF @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
+            X_pre = X_WF @ geo.X(p=(0.0, 0.0, -back))
             try:
                 # The pre-grasp itself first: an unreachable one is refused at once.
                 self._ik(scene, pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
-                                          min_distance_m=TRANSIT_CLEARANCE_M),
+                                          min_distance_m=TRANSIT_CLEARANCE_M,
+                                          tol_rad=PRE_GRASP_TOL_RAD),
                          snapshot.q, snapshot.q)
                 transit, c1 = self._reach_transit(scene, start, X_pre, frame)
                 q_pre = transit.final.q
                 line = geo.interpolate_poses(X_pre, X_WF, 0.02)
                 approach = self._ik_chain(scene, self._pose_goals(
-                    f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M) + [
+                    f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
+                    tol_rad=PRE_GRASP_TOL_RAD) + [
                     pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
-                              tol_rad=np.deg2rad(1.0), min_distance_m=CONTACT_CLEARANCE_M)],
+                              tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M)],
                     q_pre)
                 approach_traj, c2 = self._trajectory(scene, transit.final, approach,
                                                      smooth=True, label="approach")
@@ -407,14 +433,27 @@ class PrimitivePlanner:
         raise _Refuse(f"reach {target}: " + "; ".join(reasons))
 
     def _reach_transit(self, scene, start, X_pre, frame):
-        """To the pre-grasp along a straight line of the gripper (IK every 5 cm, each seeded
-        by the last, so the elbow keeps its side and clears the person's head)."""
-        line = geo.interpolate_poses(scene.X_WG(start.q), X_pre, 0.05, np.deg2rad(15.0))
-        goals = self._pose_goals(f"transit {frame}", GRIPPER, line[:-1], TRANSIT_CLEARANCE_M,
-                                 tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
-        goals += self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:], TRANSIT_CLEARANCE_M)
-        qs = self._ik_chain(scene, goals, start.q)
-        return self._trajectory(scene, start, qs, smooth=True, label="transit")
+        """To the pre-grasp along straight lines of the gripper (IK every 5 cm, each seeded by
+        the last, so the elbow keeps its side and clears the person's head): directly, or
+        where that line cannot be followed, up 12 cm, over, and down onto it."""
+        X_now = scene.X_WG(start.q)
+        up = np.array([0.0, 0.0, TRANSIT_RISE_M])
+        routes = ([X_now, X_pre], [X_now, geo.translated(X_now, up), geo.translated(X_pre, up),
+                                   X_pre])
+        reasons = []
+        for corners in routes:
+            line = [p for a, b in zip(corners[:-1], corners[1:], strict=True)
+                    for p in geo.interpolate_poses(a, b, 0.05, np.deg2rad(15.0))]
+            goals = self._pose_goals(f"transit {frame}", GRIPPER, line[:-1],
+                                     TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
+            goals += self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
+                                      TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
+            try:
+                qs = self._ik_chain(scene, goals, start.q)
+                return self._trajectory(scene, start, qs, smooth=True, label="transit")
+            except _Refuse as e:
+                reasons.append(str(e))
+        raise _Refuse("transit: " + "; ".join(reasons))
 
     # --- move ---------------------------------------------------------------------------------
     def _plan_move(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
@@ -432,8 +471,9 @@ class PrimitivePlanner:
         for X_goal in self._move_goal_candidates(goal_kind, snapshot, held, target, X_WT,
                                                  X_WO_now):
             try:
-                stages, clearance, _ = self._carry(scene, snapshot, start, X_goal, ignore_start,
-                                                   ignore_goal)
+                stages, clearance, _ = self._carry(
+                    scene, snapshot, start, X_goal, ignore_start, ignore_goal,
+                    goal_tol_rad=AIM_TOL_RAD if goal_kind == "aim_at" else GOAL_TOL_RAD)
             except _Refuse as e:
                 reasons.append(str(e))
                 continue
@@ -485,14 +525,20 @@ class PrimitivePlanner:
                 raise _Refuse(f"move {held} to {target}: the bottle has no sprayer on it")
             _, d_B = nozzle_B
             p_T = X_WT[:3, 3]
-            to_arm = np.asarray(self.world.scenario.arm_base.xyz[:2]) - p_T[:2]
-            base = np.arctan2(to_arm[1], to_arm[0])
-            for du in np.deg2rad([0, 30, -30, 60, -60, 90, -90]):
-                u = np.array([np.cos(base + du), np.sin(base + du), 0.0])
+            # Around the target at a few distances, the bottle turned so that its nozzle faces
+            # the target; those needing the least turn of the bottle (of the wrist) first.
+            yaw_b = geo.yaw_rad(X_WO_now)
+            candidates = []
+            for angle in np.deg2rad(np.arange(0, 360, 45)):
+                u = np.array([np.cos(angle), np.sin(angle), 0.0])
                 psi = np.arctan2(-u[1], -u[0]) - np.arctan2(d_B[1], d_B[0])
-                X_goal = geo.X(geo.Rz(psi))
-                X_goal[:3, 3] = p_T + u * SPRAY_DISTANCE_M + np.array([0, 0, 0.04])
-                X_goal[2, 3] = self.table_z + 0.04
+                turn = abs(np.angle(np.exp(1j * (psi - yaw_b))))
+                for distance in SPRAY_DISTANCES_M:
+                    p = p_T + u * distance
+                    if self._on_table(p[:2], TABLE_EDGE_MARGIN_M + 0.03):
+                        candidates.append((turn, distance, psi, p))
+            for _, _, psi, p in sorted(candidates, key=lambda c: (c[0], -c[1]))[:10]:
+                X_goal = geo.X(geo.Rz(psi), (p[0], p[1], self.table_z + 0.04))
                 yield X_goal
         else:
             raise _Refuse(f"move goal '{kind}' has no planner")
@@ -878,11 +924,23 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
     q, held, X_GO = snapshot.q, snapshot.held, snapshot.X_GO
     poses = dict(snapshot.object_poses_W)
     width = snapshot.gripper_width_m
+    riders = {}
     for stage in plan.stages:
         if stage.trajectory is not None:
             q = stage.trajectory.final.q
             if held:
+                X_before = poses[held]
                 poses[held] = scene.X_WG(q) @ X_GO
+                for name, X_HR in riders.items():
+                    poses[name] = poses[held] @ X_HR
+                if not riders:
+                    riders = {name: np.linalg.inv(X_before) @ poses[name]
+                              for name in poses if object_spec(name).fits_on == held
+                              and np.linalg.norm((X_before @ geo.frame_in_object(
+                                  held, "lid_seat"))[:3, 3] - poses[name][:3, 3])
+                              <= SEATED_TOL_M}
+                    for name, X_HR in riders.items():
+                        poses[name] = poses[held] @ X_HR
         elif stage.kind == "close":
             held = stage.grasp_target
             X_GO = np.linalg.inv(scene.X_WG(q)) @ poses[held]

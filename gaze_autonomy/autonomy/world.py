@@ -119,7 +119,11 @@ class PlanningScene:
             )
 
     def geometries(self, name: str) -> GeometrySet:
-        """The collision geometries of an object (or 'table')."""
+        """The collision geometries of an object (or 'table'; '*': every geometry)."""
+        if name == "*":
+            inspector = self.scene_graph.model_inspector()
+            return GeometrySet([g for g in inspector.GetAllGeometryIds()
+                                if inspector.GetProximityProperties(g) is not None])
         body = self.table_body if name == SUPPORT_SURFACE_NAME else self.bodies[name]
         return GeometrySet(self.plant.GetCollisionGeometriesForBody(body))
 
@@ -156,7 +160,8 @@ class PlanningScene:
         return self.bodies[name].EvalPoseInWorld(self.plant_context).GetAsMatrix4()
 
     def ignoring(self, pairs):
-        """A context manager that leaves the given (name, name) collision pairs out."""
+        """A context manager that leaves the given (name, name) collision pairs out ('*' as
+        the second name: the first against everything)."""
         return _TransientFilter(self, pairs)
 
     def clearance_m(self, q=None) -> float:
