@@ -112,3 +112,27 @@ def test_a_pair_above_threshold_plans_and_moves_then_stop_brings_it_to_rest(part
     assert record.outcome == "aborted" and "stop" in record.detail
     # The gripper was never told to open or to let go.
     assert executor.GetOutputPort("gripper_command").Eval(context)[0] == GRIPPER_OPEN_WIDTH_M
+
+
+def test_a_new_reach_target_during_the_transit_replans_from_the_moving_command(parts):
+    executor, context = make(parts, "reach", "spoon")
+    simulator = Simulator(executor, context)
+    simulator.AdvanceTo(0.6)
+    assert executor.GetOutputPort("current_primitive").Eval(context) == "reach spoon"
+    before = arm(executor, context).copy()
+    assert np.linalg.norm(before[7:]) > 0.01  # moving
+    set_intent(executor, context, "reach", "mug", 1.0)
+    t = 0.6
+    commands = []
+    while t < 2.0 and not (mode(executor, context) == Mode.EXECUTING and executor.GetOutputPort(
+            "current_primitive").Eval(context) == "reach mug"):
+        t += 0.01
+        simulator.AdvanceTo(t)
+        commands.append(arm(executor, context).copy())
+    assert executor.GetOutputPort("current_primitive").Eval(context) == "reach mug"
+    assert mode(executor, context) == Mode.EXECUTING
+    # Replanned from the commanded state: the command never jumps, and it was still moving
+    # when the new plan took over (ruckig's online update from a moving state).
+    steps = np.abs(np.diff(np.array([before] + commands)[:, :7], axis=0)).max()
+    assert steps < 0.02
+    assert np.linalg.norm(commands[-1][7:]) > 0.01

@@ -37,8 +37,8 @@ class ExecutorConfig:
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
     # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).
-    joint_velocity_fraction: float = 0.5
-    max_joint_acceleration_rad_s2: float = 4.0
+    joint_velocity_fraction: float = 0.35
+    max_joint_acceleration_rad_s2: float = 2.0
 
 
 @dataclass
@@ -126,22 +126,20 @@ def load_affordances(path: str | Path = DEFAULT_AFFORDANCES) -> AffordanceTable:
     table = _load_typed(Path(path), AffordanceTable, "affordance table")
     source = f"affordance table '{path}'"
 
-    def check_object(key, name):
-        if name not in OBJECT_NAMES:
-            raise ConfigError(f"{source}: {key} '{name}' is not a known object; known: "
-                              f"{allowed(OBJECT_NAMES)}")
+    def check_objects(key, rule):
+        for name_key, name in [(f"{key}.held", rule.held)] + [
+                (f"{key}.targets[{j}]", t) for j, t in enumerate(rule.targets)]:
+            if name not in OBJECT_NAMES:
+                raise ConfigError(f"{source}: {name_key} '{name}' is not a known object; "
+                                  f"known: {allowed(OBJECT_NAMES)}")
 
     for i, rule in enumerate(table.move):
-        check_object(f"move[{i}].held", rule.held)
-        for j, t in enumerate(rule.targets):
-            check_object(f"move[{i}].targets[{j}]", t)
+        check_objects(f"move[{i}]", rule)
         if rule.goal not in MOVE_GOALS:
             raise ConfigError(f"{source}: move[{i}].goal '{rule.goal}' is not a goal kind; "
                               f"allowed: {allowed(MOVE_GOALS)}")
     for i, rule in enumerate(table.manipulate):
-        check_object(f"manipulate[{i}].held", rule.held)
-        for j, t in enumerate(rule.targets):
-            check_object(f"manipulate[{i}].targets[{j}]", t)
+        check_objects(f"manipulate[{i}]", rule)
         if not rule.subverbs:
             raise ConfigError(f"{source}: manipulate[{i}].subverbs is empty")
         for j, s in enumerate(rule.subverbs):

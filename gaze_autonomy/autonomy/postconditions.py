@@ -110,15 +110,20 @@ def _check(post, obs: Observation, acc: dict):
         ok = held_ok and dz >= post.params["lift_m"]
         return ok, f"held {held_ok}, {dz * 1e3:.1f} mm above the seat"
     if kind == "twisted":
+        # The cap's turn in the world (the gripper's twist): the container, which nothing
+        # steadies (the person's other hand would), may turn with it; that share is reported.
+        yaw = float(np.arctan2(X_WO[1, 0], X_WO[0, 0]))
+        turned = float(np.angle(np.exp(1j * (yaw - post.params["start_world_yaw_rad"]))))
         X_rel = np.linalg.inv(obs.object_poses_W[post.target]) @ X_WO
-        yaw = float(np.arctan2(X_rel[1, 0], X_rel[0, 0]))
-        turned = float(np.angle(np.exp(1j * (yaw - post.params["start_yaw_rad"]))))
+        relative = float(np.angle(np.exp(1j * (np.arctan2(X_rel[1, 0], X_rel[0, 0])
+                                                - post.params["start_yaw_rad"]))))
         X_seat = _seat(obs, obj, post.target)
         d = float(np.linalg.norm(X_WO[:3, 3] - X_seat[:3, 3]))
         want = post.params["yaw_rad"]
         ok = held_ok and abs(turned - want) <= np.deg2rad(10.0) and d <= SEAT_TOL_M
         return ok, (f"held {held_ok}, turned {np.rad2deg(turned):.0f} of "
-                    f"{np.rad2deg(want):.0f} deg, {d * 1e3:.1f} mm from the seat")
+                    f"{np.rad2deg(want):.0f} deg ({np.rad2deg(relative):.0f} relative to the "
+                    f"{post.target}), {d * 1e3:.1f} mm from the seat")
     if kind == "spoon_inside":
         inside = acc.get("inside_min_m", -np.inf)
         ok = held_ok and inside >= 0.0 and acc.get("samples", 0) > 0

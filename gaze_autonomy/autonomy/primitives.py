@@ -69,11 +69,15 @@ CARRY_MARGIN_M = 0.05        # carried object's lowest point above the tallest o
 TRANSIT_CLEARANCE_M = 0.008  # IK clearance of transit goals
 CONTACT_CLEARANCE_M = 0.0005  # IK clearance of goals next to what they touch
 PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is refused
+# Arm links (not the hand) keep this from everything along a path: the safety monitor's 1 mm
+# and a margin for the tracking error between the planned and the measured arm.
+ARM_LINK_CLEARANCE_M = 0.003
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
 # How far from upright a set-down object may be released (it settles onto its feet).
 SET_DOWN_TILT_RAD = np.deg2rad(4.0)
 SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
 SET_DOWN_CANDIDATES = 8      # (spot, yaw) candidates tried, nearest the gaze point first
+SPOT_SPREAD_M = 0.04
 TABLE_EDGE_MARGIN_M = 0.03
 SPOON_DEPTH_BELOW_RIM_M = 0.04
 SPOON_TILT_RAD = np.deg2rad(30.0)
@@ -170,6 +174,13 @@ class Refusal:
 
 class _Refuse(Exception):
     pass
+
+
+def _tilt_axis(direction_W) -> np.ndarray:
+    """The horizontal axis about which a positive turn tips an upright object's top toward
+    ``direction_W`` (its horizontal part)."""
+    d = np.array([direction_W[0], direction_W[1], 0.0])
+    return np.cross((0.0, 0.0, 1.0), d / np.linalg.norm(d))
 
 
 def executor_limits(config: ExecutorConfig) -> JointLimits:
@@ -317,6 +328,10 @@ class PrimitivePlanner:
             depth = max(scene.penetration_m(qk) for qk in q)
             if depth > 0.0:
                 return -depth
+            arm = min(scene.arm_link_clearance_m(qk) for qk in q)
+            if arm < ARM_LINK_CLEARANCE_M:
+                raise _Refuse(f"an arm link passes {arm * 1e3:.1f} mm from something (the "
+                              f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
             return min(scene.clearance_m(qk) for qk in waypoints)
 
     def _carry_z_offset(self, snapshot: WorldSnapshot, held: str, R_WO, p_from, p_to) -> float:
@@ -620,6 +635,9 @@ class PrimitivePlanner:
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - TABLE_EDGE_MARGIN_M
         spots = []
         for p in grid:
+            # Spread the candidates: a spot 4 cm from one already taken adds little.
+            if any(np.linalg.norm(p - q) < SPOT_SPREAD_M for q, _ in spots):
+                continue
             for yaw in yaw_now + np.array([0.0, np.pi / 2, np.pi, -np.pi / 2]):
                 footprint = hull @ geo.Rz(yaw)[:2, :2].T + p
                 if np.any(np.abs(footprint - self.table_center) > half):
@@ -767,21 +785,25 @@ class PrimitivePlanner:
         X_WH = scene.X_WO(held, snapshot.q)
         point, d_O = POUR_POINT[held]
         p_P = (X_WH @ geo.frame_in_object(held, point))[:3, 3]
-        d_W = X_WH[:3, :3] @ np.asarray(d_O, dtype=float)
-        d_W[2] = 0.0
-        d_W /= np.linalg.norm(d_W)
-        axis = np.cross((0, 0, 1), d_W)
+        axis = _tilt_axis(X_WH[:3, :3] @ np.asarray(d_O, dtype=float))
         tilt = POUR_TILT_RAD[held]
-        steps = np.linspace(0, tilt, int(np.ceil(tilt / np.deg2rad(10))) + 1)[1:]
-        out = [geo.rotate_about(X_WH, p_P, axis, a) for a in steps]
-        back = [geo.rotate_about(X_WH, p_P, axis, a) for a in steps[::-1][1:]] + [X_WH]
-        trajectory_out, c1 = self._held_path(scene, start, held, out, "pour tilt")
-        hold = self._hold_stage("pour hold", trajectory_out.final, POUR_HOLD_S)
-        trajectory_back, c2 = self._held_path(scene, trajectory_out.final, held, back,
-                                              "pour return")
+        stages, clearance = self._tilt_and_return(scene, start, held, X_WH, p_P, axis, tilt,
+                                                  "pour", POUR_HOLD_S, monitored_tilt=True)
         post = PostCondition("poured", held, target, {"tilt_rad": tilt, "point": point})
-        return ([self._motion("tilt", trajectory_out, monitored=True), hold,
-                 self._motion("return", trajectory_back)], post, min(c1, c2))
+        return stages, post, clearance
+
+    def _tilt_and_return(self, scene, start, held, X_WH, pivot, axis, tilt, label, hold_s,
+                         monitored_tilt=False):
+        """Tilt the held object about a world line (10° steps), hold, and tilt it back."""
+        steps = np.linspace(0, tilt, max(2, int(np.ceil(tilt / np.deg2rad(10))) + 1))[1:]
+        out = [geo.rotate_about(X_WH, pivot, axis, a) for a in steps]
+        back = [geo.rotate_about(X_WH, pivot, axis, a) for a in steps[::-1][1:]] + [X_WH]
+        trajectory_out, c1 = self._held_path(scene, start, held, out, f"{label} tilt")
+        hold = self._hold_stage(f"{label} hold", trajectory_out.final, hold_s)
+        trajectory_back, c2 = self._held_path(scene, trajectory_out.final, held, back,
+                                              f"{label} return")
+        return ([self._motion(f"{label} tilt", trajectory_out, monitored=monitored_tilt), hold,
+                 self._motion(f"{label} return", trajectory_back)], min(c1, c2))
 
     def _manipulate_spray(self, scene, snapshot, start, held, target):
         X_WB = scene.X_WO(held, snapshot.q)
@@ -790,10 +812,7 @@ class PrimitivePlanner:
             raise _Refuse(f"spray {target}: the bottle has no sprayer on it")
         p_N_B, d_N_B = nozzle
         p_T = snapshot.object_poses_W[target][:3, 3] + (0, 0, 0.01)
-        d_W = X_WB[:3, :3] @ d_N_B
-        d_W[2] = 0
-        d_W /= np.linalg.norm(d_W)
-        axis = np.cross((0, 0, 1), d_W)
+        axis = _tilt_axis(X_WB[:3, :3] @ d_N_B)
         pivot = X_WB[:3, 3] + (0, 0, 0.1)
 
         def aim_error(angle):
@@ -804,17 +823,11 @@ class PrimitivePlanner:
 
         angles = np.deg2rad(np.arange(0, 61, 2.0))
         tilt = float(angles[np.argmin([aim_error(a) for a in angles])])
-        steps = np.linspace(0, tilt, max(2, int(np.ceil(tilt / np.deg2rad(10))) + 1))[1:]
-        out = [geo.rotate_about(X_WB, pivot, axis, a) for a in steps]
-        back = [geo.rotate_about(X_WB, pivot, axis, a) for a in steps[::-1][1:]] + [X_WB]
-        trajectory_out, c1 = self._held_path(scene, start, held, out, "spray tilt")
-        hold = self._hold_stage("spray", trajectory_out.final, SPRAY_HOLD_S)
-        trajectory_back, c2 = self._held_path(scene, trajectory_out.final, held, back,
-                                              "spray return")
+        stages, clearance = self._tilt_and_return(scene, start, held, X_WB, pivot, axis, tilt,
+                                                  "spray", SPRAY_HOLD_S)
         post = PostCondition("sprayed", held, target, {"nozzle_B": p_N_B, "dir_B": d_N_B,
                                                        "target_W": p_T})
-        return ([self._motion("aim", trajectory_out), hold,
-                 self._motion("return", trajectory_back)], post, min(c1, c2))
+        return stages, post, clearance
 
     def _twist_poses(self, X_WL, angle):
         n = max(1, int(np.ceil(abs(angle) / TWIST_STEP_RAD)))
@@ -850,9 +863,9 @@ class PrimitivePlanner:
         if lift:
             post = PostCondition("lifted_off", held, target, {"lift_m": LIFT_OFF_M * 0.8})
         else:
-            post = PostCondition("twisted", held, target,
-                                 {"yaw_rad": twist, "start_yaw_rad": self._relative_yaw(
-                                     snapshot, held, target)})
+            post = PostCondition("twisted", held, target, {
+                "yaw_rad": twist, "start_yaw_rad": self._relative_yaw(snapshot, held, target),
+                "start_world_yaw_rad": float(np.arctan2(X_WL[1, 0], X_WL[0, 0]))})
         return [self._motion(label, trajectory)], post, clearance
 
     def _relative_yaw(self, snapshot, lid, container):

@@ -102,6 +102,10 @@ class PlanningScene:
         robot = [plant.get_body(i) for inst in (self.arm_instance, self.gripper_instance)
                  for i in plant.GetBodyIndices(inst)]
         self.robot_bodies = robot + ([self.bodies[held]] if held else [])
+        gripper_bodies = set(plant.GetBodyIndices(self.gripper_instance))
+        self._arm_link_geometries = {
+            g for i in plant.GetBodyIndices(self.arm_instance) if i not in gripper_bodies
+            for g in plant.GetCollisionGeometriesForBody(plant.get_body(i))}
         grasping.exclude_environment_collisions(
             plant, scene_graph, scene_graph.GetMyMutableContextFromRoot(self.context),
             self.robot_bodies,
@@ -169,6 +173,17 @@ class PlanningScene:
         if q is not None:
             self.set_arm(q)
         return grasping.min_robot_distance_m(self.plant, self.plant_context, CLEARANCE_QUERY_M)
+
+    def arm_link_clearance_m(self, q=None, max_distance_m: float = 0.005) -> float:
+        """The smallest distance between an arm link (not the gripper, not the held object)
+        and anything else (at most ``max_distance_m``). The safety monitor lets the hand touch
+        but keeps the arm's links 1 mm from everything."""
+        if q is not None:
+            self.set_arm(q)
+        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance_m)
+        return min([p.distance for p in pairs if p.id_A in self._arm_link_geometries
+                    or p.id_B in self._arm_link_geometries], default=max_distance_m)
 
     def penetration_m(self, q=None) -> float:
         """The deepest penetration (m, >= 0) between the robot (with the held object) and the

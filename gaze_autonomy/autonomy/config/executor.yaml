@@ -18,10 +18,11 @@ allow_retarget: true
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
 max_tool_speed_m_s: 0.22
 # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner uses, and a cap on
-# its joint accelerations (rad/s²). The station's controller has no acceleration feedforward:
-# it lags a command by about (kd·v + a)/kp = v/15 s + a/900 s² (kp 900, kd 60). At Kinova's
-# 0.87 rad/s and 9.5 rad/s² (joints 5-7) that is 0.069 rad, over the safety monitor's 0.05 rad
-# tracking bound (measured: 0.052 rad on joint 7 at 0.6 of the velocity); at 0.5 and 4 rad/s²
-# it is 0.034 rad.
-joint_velocity_fraction: 0.5
-max_joint_acceleration_rad_s2: 4.0
+# its joint accelerations (rad/s²). The station's controller has no acceleration feedforward
+# and does not know the held object: it lags a command by about (kd·v + a)/kp = v/15 s +
+# a/900 s² (kp 900, kd 60), and a held object sags the wrist further. The safety monitor's
+# tracking bound is 0.05 rad. Measured: 0.052 rad on joint 7 in a twist at 0.6 and 9.5 rad/s²;
+# 0.050 rad on joint 5 lifting the pitcher at 0.5 and 4 rad/s². At 0.35 and 2 rad/s² the
+# motion's own lag is below 0.023 rad, the rest is left to the load.
+joint_velocity_fraction: 0.35
+max_joint_acceleration_rad_s2: 2.0
