@@ -57,26 +57,10 @@ def _confusion_axes(ax, c: dict, title: str) -> None:
                 fontsize=6.5,
                 color="white" if share[i, j] > 0.5 else "black",
             )
-        r = c["recall"][names[i]]
-        ax.text(
-            n,
-            i,
-            "—" if r is None else f"{100 * r:.0f}%",
-            ha="center",
-            va="center",
-            fontsize=7,
-            color="green",
-        )
-        p = c["precision"][names[i]]
-        ax.text(
-            i,
-            n,
-            "—" if p is None else f"{100 * p:.0f}%",
-            ha="center",
-            va="center",
-            fontsize=7,
-            color="green",
-        )
+        # recall at the row's end, precision under the column
+        for x, y, v in ((n, i, c["recall"][names[i]]), (i, n, c["precision"][names[i]])):
+            text = "—" if v is None else f"{100 * v:.0f}%"
+            ax.text(x, y, text, ha="center", va="center", fontsize=7, color="green")
     total = support.sum()
     accuracy = np.trace(conf) / total if total else np.nan
     ax.text(n, n, f"{100 * accuracy:.0f}%", ha="center", va="center", fontsize=7, fontweight="bold")
