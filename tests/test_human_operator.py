@@ -396,3 +396,39 @@ def test_operator_configs_load_from_yaml_and_bad_ones_are_named(tmp_path):
         bad.write_text(text)
         with pytest.raises(ConfigError, match=match):
             load_operator_config(bad)
+
+
+def test_a_move_to_the_wrong_target_is_vetoed(station):
+    w = HandWorld(station)
+    w.put("pitcher_lid", RigidTransform([0.45, 0.25, 0.75]))
+    spoon_top = w.X_WO["spoon"].translation() + [0, 0, 0.03]
+    w.grip(RigidTransform(RotationMatrix.MakeXRotation(math.pi), spoon_top))
+    w.held = w.handles.object_index("spoon")
+    w.skip_to(4)  # move the spoon to the pitcher...
+    from gaze_autonomy.human.manipulation import tool_point
+
+    start = w.X_WG.translation().copy()
+    bowl = w.X_WO["spoon"].multiply(tool_point("spoon"))
+    # ...but its bowl goes over the mug.
+    goal = w.X_WO["mug"].translation() + [0.0, 0.0, 0.12] + (start - bowl)
+
+    def carry(t):
+        s = np.clip((t - 0.5) / 1.5, 0.0, 1.0)
+        w.grip(RigidTransform(w.X_WG.rotation(), start + s * (goal - start)), holding="spoon")
+
+    samples = w.run(3.0, carry)
+    assert samples[0]["intent"][2] == w.column("pitcher")
+    vetoed = [s["t"] for s in samples if s["buttons"][1] > 0]
+    assert vetoed and vetoed[0] > 0.5 + w.operator.setup.traits.reaction_s
+    assert all(s["intent"][2] == w.column("pitcher") for s in samples)
+
+
+def test_resting_the_eyes_on_an_object_in_an_idle_period(station):
+    w = HandWorld(
+        station,
+        OperatorConfig(patience_s=0.0, idle_at_start_s=3.0, idle_kinds={"rest_on_object": 1.0}),
+    )
+    samples = w.run(3.0)
+    fixated = {int(s["truth"][3]) for s in samples[30:] if s["truth"][4] == 0}
+    assert fixated == {w.column(w.state.idle_object)}
+    assert all(s["idle"] == 1.0 and s["intent"][0] == -1 for s in samples)
