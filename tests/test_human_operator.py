@@ -432,3 +432,27 @@ def test_resting_the_eyes_on_an_object_in_an_idle_period(station):
     fixated = {int(s["truth"][3]) for s in samples[30:] if s["truth"][4] == 0}
     assert fixated == {w.column(w.state.idle_object)}
     assert all(s["idle"] == 1.0 and s["intent"][0] == -1 for s in samples)
+
+
+def test_a_move_arrives_over_its_target_or_low_over_the_table():
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import WorldView, arrived
+
+    names = ("pitcher", "mug", "spoon")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+
+    def view(p_spoon):
+        p = np.array([[0.3, 0.0, 0.75], [0.22, -0.2, 0.75], p_spoon])
+        return WorldView(0.0, names, p, q, np.zeros(3), q[0], held=2)
+
+    stir = Primitive(verb="manipulate", target="pitcher", held="spoon", subverb="stir")
+    from gaze_autonomy.human.manipulation import tool_point
+
+    bowl = tool_point("spoon")
+    over_pitcher = np.array([0.3, 0.0, 0.95]) - bowl
+    assert arrived(view(over_pitcher), "spoon", "pitcher", stir)
+    assert not arrived(view(over_pitcher + [0.0, 0.0, 0.3]), "spoon", "pitcher", stir)
+    drop = Primitive(verb="manipulate", target="mug", held="spoon", subverb="drop")
+    assert not arrived(view(over_pitcher), "spoon", "mug", drop)
+    assert arrived(view(np.array([0.5, 0.2, 0.80])), "spoon", "table", None)
+    assert not arrived(view(np.array([0.5, 0.2, 0.95])), "spoon", "table", None)

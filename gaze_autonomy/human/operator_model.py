@@ -540,7 +540,7 @@ def primitive_looks(
         frame = prim.frame or nearest_grasp_frame(prim.target, X_WT, view.p_WG)
         return nearest_looks(prim.target, frame_pose(object_spec(prim.target).frames[frame])[0])
     X_held = view.pose(prim.held)
-    if prim.verb == "set_down":
+    if prim.verb == "set_down" or prim.target == "table":
         xy = set_down_xy if set_down_xy is not None else X_held[0][:2]
         return _with_held(_table_looks(xy, setup.workspace), prim.held, np.zeros(3), "set_down")
     X_tgt = view.pose(prim.target)

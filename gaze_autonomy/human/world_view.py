@@ -45,6 +45,7 @@ ON_TABLE_M = 0.015
 ARRIVED_RADIUS_M = 0.05
 ARRIVED_ABOVE_TOP_M = 0.18
 BESIDE_M = 0.08
+TABLE_HOVER_M = 0.08
 SEAT_RADIUS_M = 0.03
 # Lids and caps: off the seat when this high above it (m); seated when within these (m).
 OFF_SEAT_M = 0.04
@@ -242,7 +243,10 @@ def over_target(view: WorldView, point_W: np.ndarray, target: str, extra_m: floa
 
 
 def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None) -> bool:
-    """Whether a move of ``held`` toward ``target`` has got where it goes (position only)."""
+    """Whether a move of ``held`` toward ``target`` has got where it goes (position only);
+    a move to the table arrives when the object hovers low over it."""
+    if target == "table":
+        return bool(view.pose(held)[0][2] - _table_z(view, held) < TABLE_HOVER_M)
     subverb = next_prim.subverb if next_prim is not None and next_prim.target == target else ""
     if subverb in ("close", "insert", "screw"):
         horizontal, vertical = seat_offset_m(view, held, target)
