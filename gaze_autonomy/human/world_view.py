@@ -13,8 +13,9 @@ judges a primitive by its post-condition as a person would see it:
 - open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out);
 - close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
 - stir / scoop / drop / pour / spray: H worked in T's region (seen moving there, then in it
-  for ACT_SEEN_SHARE of the act's nominal time; pour: tilted past POUR_SEEN_TILT_RAD and back
-  upright) and then stayed at rest for STILL_S or left.
+  for ACT_SEEN_SHARE of the act's nominal time, with the act's own motion: a stir's circling,
+  a scoop's dip and lift, a drop's roll, a spray's nods; pour: tilted past
+  POUR_SEEN_TILT_RAD and back upright) and then stayed at rest for STILL_S or left.
 
 A wrong primitive is seen as a person sees it: the gripper closing in on an object other than
 the intended one, an object other than the intended one grasped, or the held object carried
@@ -55,7 +56,13 @@ LIFTED_M = 0.09
 # Manipulations: the share of the corpus's nominal duration the held object must have spent
 # in the target's region (once seen moving there) before a rest counts as done; a pour is
 # seen when tilted this far.
-ACT_SEEN_SHARE = 0.3
+ACT_SEEN_SHARE = 0.2
+# ... and the act's own motion: a stir's circling (the bowl's horizontal path), a scoop's
+# dip-and-lift (upward path and turning), a drop's roll, a spray's nods (turning).
+STIR_SEEN_M = 0.06
+SCOOP_SEEN_UP_M = 0.01
+SCOOP_SEEN_TURN_RAD = np.deg2rad(10.0)
+TURN_SEEN_RAD = {"drop": np.deg2rad(30.0), "spray": np.deg2rad(8.0)}
 # Still: slower than these for STILL_S ends an act (the pauses inside one, where a
 # minimum-jerk piece meets the next, are shorter; those between acts longer).
 STILL_SPEED_M_S = 0.01
@@ -269,6 +276,11 @@ class Progress:
     max_tilt_rad: float = 0.0
     engaged: bool = False  # the robot has visibly started on it
     still_s: float = 0.0  # how long the held object has been at rest
+    # The act's own motion in the region: the business point's horizontal and upward path
+    # (m), and the held object's turning (rad).
+    path_horizontal_m: float = 0.0
+    path_up_m: float = 0.0
+    turn_rad: float = 0.0
 
 
 def _in_act_region(view: WorldView, prim: Primitive) -> bool:
@@ -353,13 +365,31 @@ def _manipulation_done(prim, view, previous, progress, dt) -> tuple[bool, Progre
         and _angular_speed(view, previous, i) < STILL_ANGULAR_RAD_S
     )
     still = progress.still_s + dt if still_now else 0.0
-    progress = Progress(worked, max_tilt, engaged, still)
-    enough = worked >= ACT_SEEN_SHARE * MANIPULATE_DURATION_S[subverb]
-    if subverb == "pour":
-        enough = enough and max_tilt > POUR_SEEN_TILT_RAD and tilt_rad(view.R_WO[i]) < UPRIGHT_RAD
+    path_h, path_up, turn = progress.path_horizontal_m, progress.path_up_m, progress.turn_rad
+    if in_region and previous is not None:
+        local = _business_local(held_name)
+        d = view.point(held_name, local) - previous.point(held_name, local)
+        path_h += float(np.hypot(d[0], d[1]))
+        path_up += max(0.0, float(d[2]))
+        turn += _angular_speed(view, previous, i) * dt
+    progress = Progress(worked, max_tilt, engaged, still, path_h, path_up, turn)
+    enough = worked >= ACT_SEEN_SHARE * MANIPULATE_DURATION_S[subverb] and _act_seen(
+        subverb, progress, tilt_rad(view.R_WO[i])
+    )
     # A pause is not an end: the act is over when the object stays still, or has left.
     done = enough and (not in_region or still >= STILL_S)
     return done, progress
+
+
+def _act_seen(subverb: str, progress: Progress, tilt_now_rad: float) -> bool:
+    """Whether the act's own motion was seen (a spoon lowered into a pot is not a stir)."""
+    if subverb == "stir":
+        return progress.path_horizontal_m >= STIR_SEEN_M
+    if subverb == "scoop":
+        return progress.path_up_m >= SCOOP_SEEN_UP_M and progress.turn_rad >= SCOOP_SEEN_TURN_RAD
+    if subverb == "pour":
+        return progress.max_tilt_rad > POUR_SEEN_TILT_RAD and tilt_now_rad < UPRIGHT_RAD
+    return progress.turn_rad >= TURN_SEEN_RAD.get(subverb, 0.0)  # drop, spray
 
 
 def _nearest_grasp_distance(view: WorldView, name: str) -> float:
