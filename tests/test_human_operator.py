@@ -412,14 +412,18 @@ def test_a_move_to_the_wrong_target_is_vetoed(station):
     # ...but its bowl goes over the mug.
     goal = w.X_WO["mug"].translation() + [0.0, 0.0, 0.12] + (start - bowl)
 
+    up = start + [0.0, 0.0, goal[2] - start[2]]
+
     def carry(t):
-        s = np.clip((t - 0.5) / 1.5, 0.0, 1.0)
-        w.grip(RigidTransform(w.X_WG.rotation(), start + s * (goal - start)), holding="spoon")
+        # Lifted, then carried over to the mug.
+        s_up, s_over = np.clip((t - 0.5) / 0.5, 0.0, 1.0), np.clip((t - 1.0) / 1.0, 0.0, 1.0)
+        p = start + s_up * (up - start) + s_over * (goal - up)
+        w.grip(RigidTransform(w.X_WG.rotation(), p), holding="spoon")
 
     samples = w.run(3.0, carry)
     assert samples[0]["intent"][2] == w.column("pitcher")
     vetoed = [s["t"] for s in samples if s["buttons"][1] > 0]
-    assert vetoed and vetoed[0] > 0.5 + w.operator.setup.traits.reaction_s
+    assert vetoed and vetoed[0] > 1.0 + w.operator.setup.traits.reaction_s
     assert all(s["intent"][2] == w.column("pitcher") for s in samples)
 
 

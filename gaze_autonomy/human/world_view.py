@@ -57,9 +57,10 @@ LIFTED_M = 0.09
 # in the target's region (once seen moving there) before a rest counts as done; a pour is
 # seen when tilted this far.
 ACT_SEEN_SHARE = 0.2
-# ... and the act's own motion: a stir's circling (the bowl's horizontal path), a scoop's
+# ... and the act's own motion: a stir's circling (the gripper's horizontal path), a scoop's
 # dip-and-lift (upward path and turning), a drop's roll, a spray's nods (turning).
 STIR_SEEN_M = 0.06
+PATH_RESOLUTION_M = 0.004
 SCOOP_SEEN_UP_M = 0.01
 SCOOP_SEEN_TURN_RAD = np.deg2rad(10.0)
 TURN_SEEN_RAD = {"drop": np.deg2rad(30.0), "spray": np.deg2rad(8.0)}
@@ -276,11 +277,13 @@ class Progress:
     max_tilt_rad: float = 0.0
     engaged: bool = False  # the robot has visibly started on it
     still_s: float = 0.0  # how long the held object has been at rest
-    # The act's own motion in the region: the business point's horizontal and upward path
-    # (m), and the held object's turning (rad).
+    # The act's own motion in the region: the gripper's horizontal and upward path (m),
+    # counted in steps of PATH_RESOLUTION_M from an anchor so that jitter adds nothing, and
+    # the held object's turning (rad).
     path_horizontal_m: float = 0.0
     path_up_m: float = 0.0
     turn_rad: float = 0.0
+    anchor_W: tuple | None = None
 
 
 def _in_act_region(view: WorldView, prim: Primitive) -> bool:
@@ -366,13 +369,17 @@ def _manipulation_done(prim, view, previous, progress, dt) -> tuple[bool, Progre
     )
     still = progress.still_s + dt if still_now else 0.0
     path_h, path_up, turn = progress.path_horizontal_m, progress.path_up_m, progress.turn_rad
+    anchor = progress.anchor_W
     if in_region and previous is not None:
-        local = _business_local(held_name)
-        d = view.point(held_name, local) - previous.point(held_name, local)
-        path_h += float(np.hypot(d[0], d[1]))
-        path_up += max(0.0, float(d[2]))
+        if anchor is None:
+            anchor = tuple(view.p_WG)
+        d = view.p_WG - np.asarray(anchor)
+        if np.linalg.norm(d) >= PATH_RESOLUTION_M:
+            path_h += float(np.hypot(d[0], d[1]))
+            path_up += max(0.0, float(d[2]))
+            anchor = tuple(view.p_WG)
         turn += _angular_speed(view, previous, i) * dt
-    progress = Progress(worked, max_tilt, engaged, still, path_h, path_up, turn)
+    progress = Progress(worked, max_tilt, engaged, still, path_h, path_up, turn, anchor)
     enough = worked >= ACT_SEEN_SHARE * MANIPULATE_DURATION_S[subverb] and _act_seen(
         subverb, progress, tilt_rad(view.R_WO[i])
     )
@@ -494,7 +501,9 @@ def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: s
         if not over_target(view, point, name, 0.0):
             continue
         toward = _axis_distance_m(previous, before, name) - _axis_distance_m(view, point, name)
-        if toward > APPROACH_STEP_M and toward > toward_target:
+        # Lifted out of it (the rise outpaces the closing in) is leaving, not going to it.
+        rising = point[2] - before[2] > toward
+        if toward > APPROACH_STEP_M and toward > toward_target and not rising:
             return True
     return False
 
