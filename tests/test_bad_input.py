@@ -5,7 +5,8 @@ leaves no output behind.
 Readers: recording@1 (meta.json, gaze.csv, poses.csv, labels.csv), each importer (Pupil Cloud
 gaze.csv + scene_camera.json, Pupil Core gaze_positions.csv + world.intrinsics +
 info.player.json, Tobii Glasses 3 gazedata.gz, C3D, --camera JSON), scenario and activity
-YAML. Mutations come from hypothesis strategies (tests/bad_input.py): truncated files, wrong
+YAML, recogniser run folders (card.json, model.safetensors; predict --model reads them).
+Mutations come from hypothesis strategies (tests/bad_input.py): truncated files, wrong
 types, NaN and infinite numbers, time going backwards, missing and extra columns, other
 encodings, empty files. Then, per command: paths that do not exist, folders where files
 belong and the reverse, outputs that cannot be written (under a file; in /sys, which refuses
@@ -601,3 +602,96 @@ def test_a_folder_where_a_file_belongs_or_no_file(seed, name, case, fault, seeds
             COUNTS[("command", f"{argv[0]} (a file {fault})", "accepted")] += 1
             return
         raise
+
+
+@pytest.fixture(scope="module")
+def trained_run(seeds, tmp_path_factory) -> Path:
+    """A recogniser run folder (one epoch on the seed recording): card.json + weights."""
+    from gaze_autonomy.recognition.training import TrainConfig, train_run
+
+    data = tmp_path_factory.mktemp("data")
+    shutil.copytree(seeds / "rec", data / "rec")
+    out = tmp_path_factory.mktemp("runs") / "run"
+    train_run(data, "powdered_drink", out, train_config=TrainConfig(epochs=1), progress=False)
+    return out
+
+
+def _run_copy(trained_run: Path, tmp: Path) -> Path:
+    run = tmp / "run"
+    shutil.copytree(trained_run, run)
+    return run
+
+
+def _rehash(run: Path) -> None:
+    """Writes the weights' sha256 into the card, so the weights themselves get read."""
+    import hashlib
+
+    from gaze_autonomy.recognition.training import CARD_FILE, WEIGHTS_FILE
+
+    card = json.loads((run / CARD_FILE).read_text("utf-8"))
+    card["weights_sha256"] = hashlib.sha256((run / WEIGHTS_FILE).read_bytes()).hexdigest()
+    (run / CARD_FILE).write_text(json.dumps(card), "utf-8")
+
+
+@pytest.mark.parametrize("part", ["card", "weights", "weights rehashed"])
+@settings(BATTERY, max_examples=15)
+@given(data=st.data())
+def test_recogniser_run(part, trained_run, seeds, capsys, data):
+    from gaze_autonomy.recognition.training import CARD_FILE, WEIGHTS_FILE, load_run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        run = _run_copy(trained_run, Path(tmp))
+        name = CARD_FILE if part == "card" else WEIGHTS_FILE
+        if part == "card":
+            (run / name).write_bytes(json_mutation(data, (run / name).read_text("utf-8")))
+        else:
+            raw = bytearray((run / name).read_bytes())
+            header_end = 8 + int.from_bytes(raw[:8], "little")  # safetensors: length, JSON
+            if data.draw(st.booleans(), label="cut"):
+                raw = raw[: data.draw(st.integers(0, len(raw) - 1), label="cut at")]
+            else:  # a stray byte in the length or the JSON header
+                raw[data.draw(st.integers(0, header_end - 1), label="at")] = data.draw(
+                    st.integers(0, 255), label="byte")
+            (run / name).write_bytes(bytes(raw))
+            if part == "weights rehashed":
+                _rehash(run)
+        out = Path(tmp) / "p.csv"
+        attempt(capsys, lambda: load_run(run), ["predict", seeds / "rec", "--model", run,
+                "--out", out], [str(run)], watch=[out], name=f"recogniser run {part}")
+
+
+# (what the card says instead, what the one line must hold)
+CARD_CASES = [
+    ({"classes": None}, "classes is None; expected its feature_config's 16 classes"),
+    ({"classes": 7}, "classes is 7; expected"),
+    ({"classes": ["reach:object_1"]}, "classes is ['reach:object_1']; expected"),
+    ({"feature_config": {"features": 5}}, "feature_config: features 5: expected a non-empty set"),
+    ({"feature_config": {"min_valid_fraction": "half"}}, "min_valid_fraction is 'half'; expected"),
+    ({"package_version": None}, "lacks package_version; a gaze-autonomy/recogniser@1 card needs"),
+    ({"weights_sha256": "0" * 64}, "differs from the card.json's weights_sha256 000000000000…; "
+     "expected the weights"),
+    ({"model_config": {"lstm_hidden": 10**9}}, "model_config lstm_hidden is 1000000000; expected"),
+    ({"normalisation": {"std": 0.0}}, "normalisation std is [0.0, 0.0"),
+    ({"n_windows": "many"}, "n_windows is 'many'; expected an integer >= 0"),
+]
+
+
+@pytest.mark.parametrize("change, says", CARD_CASES, ids=[str(c) for c, _ in CARD_CASES])
+def test_recogniser_card_field(change, says, trained_run, seeds, tmp_path, capsys):
+    from gaze_autonomy.recognition.training import CARD_FILE
+
+    run = _run_copy(trained_run, tmp_path)
+    card = json.loads((run / CARD_FILE).read_text("utf-8"))
+    for key, value in change.items():
+        if key == "package_version":
+            del card[key]
+        elif isinstance(value, dict):  # one field inside the object; a list field filled
+            field, v = next(iter(value.items()))
+            card[key][field] = [v] * len(card[key][field]) if key == "normalisation" else v
+        else:
+            card[key] = value
+    (run / CARD_FILE).write_text(json.dumps(card), "utf-8")
+    out = tmp_path / "p.csv"
+    line = refused(capsys, ["predict", seeds / "rec", "--model", run, "--out", out],
+                   [str(run / CARD_FILE), str(run)], watch=[out], name="predict (a card field)")
+    assert says in line, line

@@ -48,7 +48,8 @@ class FeatureConfig:
     channels: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "features", tuple(self.features))
+        if isinstance(self.features, list | tuple):
+            object.__setattr__(self, "features", tuple(self.features))
         self.validate()
         object.__setattr__(
             self, "channels", tuple(c for c in CHANNELS if CHANNEL_GROUP[c] in self.features)
@@ -56,10 +57,13 @@ class FeatureConfig:
 
     def validate(self) -> None:
         """Raises ConfigError naming the field and what is allowed."""
-        unknown = [f for f in self.features if f not in FEATURE_GROUPS]
-        if unknown or not self.features or len(set(self.features)) != len(self.features):
+        features = self.features
+        names = isinstance(features, tuple) and all(isinstance(f, str) for f in features)
+        if (not names or not features or any(f not in FEATURE_GROUPS for f in features)
+                or len(set(features)) != len(features)):
+            shown = list(features) if isinstance(features, tuple) else features
             raise ConfigError(
-                f"features {list(self.features)}: expected a non-empty set of "
+                f"features {shown!r}: expected a non-empty set of "
                 f"{allowed(FEATURE_GROUPS)} without repeats"
             )
         for key, low in (("window_steps", 1), ("n_feature_objects", 1), ("n_target_slots", 1)):
@@ -73,10 +77,11 @@ class FeatureConfig:
                 f"feature config n_target_slots ({self.n_target_slots}) exceeds "
                 f"n_feature_objects ({self.n_feature_objects}); a target slot needs an input slot"
             )
-        if not 0.0 < self.min_valid_fraction <= 1.0:
+        fraction = self.min_valid_fraction
+        if (not isinstance(fraction, int | float) or isinstance(fraction, bool)
+                or not 0.0 < fraction <= 1.0):
             raise ConfigError(
-                f"feature config min_valid_fraction is {self.min_valid_fraction}; "
-                "expected in (0, 1]"
+                f"feature config min_valid_fraction is {fraction!r}; expected a number in (0, 1]"
             )
 
     @property
@@ -118,7 +123,7 @@ class FeatureConfig:
             raise ConfigError(f"{where}: expected keys {allowed(known)}; got {d!r}")
         try:
             return cls(**d)
-        except TypeError as e:
+        except ConfigError as e:
             raise ConfigError(f"{where}: {e}") from None
 
 

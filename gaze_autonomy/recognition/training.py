@@ -37,6 +37,9 @@ WEIGHTS_FILE = "model.safetensors"
 LOSS_PLOT_FILE = "loss.png"
 NORM_SAMPLE_WINDOWS = 20000
 PREDICT_BATCH = 2048
+# A card's network sizes are checked before the network is built: a larger one is refused
+# rather than allocated (the paper's is LSTM 64, dense 30 × 3).
+MAX_LAYER_SIZE = 4096
 
 
 @dataclass(frozen=True)
@@ -62,10 +65,13 @@ class TrainConfig:
             value = getattr(self, key)
             if not isinstance(value, int) or value < 1:
                 raise ConfigError(f"train config {key} is {value!r}; expected an integer >= 1")
-        if not self.lr > 0:
-            raise ConfigError(f"train config lr is {self.lr}; expected > 0")
-        if not 0 <= self.dropout < 1:
-            raise ConfigError(f"train config dropout is {self.dropout}; expected in [0, 1)")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ConfigError(f"train config seed is {self.seed!r}; expected an integer")
+        for key, ok, what in (("lr", lambda v: v > 0, "> 0"),
+                              ("dropout", lambda v: 0 <= v < 1, "in [0, 1)")):
+            value = getattr(self, key)
+            if not isinstance(value, int | float) or isinstance(value, bool) or not ok(value):
+                raise ConfigError(f"train config {key} is {value!r}; expected a number {what}")
 
 
 @dataclass
@@ -342,15 +348,122 @@ def read_card(run_dir: Path) -> dict:
                                f"{CARD_FILE} and {WEIGHTS_FILE}")
     try:
         card = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise RecognitionError(f"{path}: not valid JSON ({e})") from None
+    except json.JSONDecodeError as e:
+        raise RecognitionError(f"{path} line {e.lineno} column {e.colno}: {e.msg}; must be a "
+                               f"JSON object (a {CARD_FORMAT} card)") from None
+    except UnicodeDecodeError as e:
+        raise RecognitionError(
+            f"{path}: not UTF-8 text (byte {e.start}: {e.reason}); must be UTF-8 JSON"
+        ) from None
     if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
         got = card.get("format") if isinstance(card, dict) else type(card).__name__
         raise RecognitionError(f"{path}: format is {got!r}; expected '{CARD_FORMAT}'")
     missing = [k for k in _CARD_KEYS if k not in card]
     if missing:
-        raise RecognitionError(f"{path}: lacks {allowed(missing)}")
+        raise RecognitionError(f"{path}: lacks {allowed(missing)}; a {CARD_FORMAT} card needs "
+                               f"{allowed(_CARD_KEYS)}")
+    for key in ("package_version", "command"):
+        if not isinstance(card[key], str):
+            raise _field_error(str(path), key, card[key], "a string")
     return card
+
+
+def _field_error(where: str, key: str, value, expected: str) -> RecognitionError:
+    shown = repr(value)
+    shown = shown if len(shown) <= 80 else shown[:77] + "..."
+    return RecognitionError(f"{where}: {key} is {shown}; expected {expected}")
+
+
+def _is_int(value, low: int = 0) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= low
+
+
+def _card_configs(card: dict, where: str):
+    """The card's feature, network and training configs, checked against each other and its
+    classes, activities, counts and weights hash (RecognitionError naming the field)."""
+    from gaze_autonomy.recognition.model import RecogniserConfig
+
+    try:
+        feature_config = FeatureConfig.from_json(card["feature_config"], f"{where} feature_config")
+    except ConfigError as e:
+        raise RecognitionError(str(e)) from None
+    classes = list(feature_config.class_names)
+    if card["classes"] != classes:
+        raise _field_error(where, "classes", card["classes"],
+                           f"its feature_config's {len(classes)} classes {classes}")
+    if card["window_steps"] != feature_config.window_steps:
+        raise _field_error(where, "window_steps", card["window_steps"],
+                           f"its feature_config's {feature_config.window_steps}")
+    want = RecogniserConfig(n_features=feature_config.n_features, n_classes=len(classes))
+    got = card["model_config"]
+    keys = set(want.to_json())
+    if not isinstance(got, dict) or set(got) != keys:
+        raise _field_error(where, "model_config", got, f"an object with keys {allowed(keys)}")
+    for key in ("n_features", "n_classes", "lstm_hidden", "dense", "n_dense"):
+        if not _is_int(got[key], 1) or got[key] > MAX_LAYER_SIZE:
+            raise _field_error(where, f"model_config {key}", got[key],
+                               f"an integer in 1 … {MAX_LAYER_SIZE}")
+    if not isinstance(got["dropout"], int | float) or isinstance(got["dropout"], bool) or not (
+        0 <= got["dropout"] < 1
+    ):
+        raise _field_error(where, "model_config dropout", got["dropout"], "a number in [0, 1)")
+    model_config = RecogniserConfig(**got)
+    if (model_config.n_features, model_config.n_classes) != (want.n_features, want.n_classes):
+        raise RecognitionError(
+            f"{where}: model_config has n_features {model_config.n_features}, n_classes "
+            f"{model_config.n_classes}; its feature_config needs {want.n_features} and "
+            f"{want.n_classes}"
+        )
+    got = card["train_config"]
+    keys = {f.name for f in TrainConfig.__dataclass_fields__.values()}
+    if not isinstance(got, dict) or set(got) - keys:
+        raise _field_error(where, "train_config", got, f"an object with keys {allowed(keys)}")
+    try:
+        train_config = TrainConfig(**got)
+        train_config.validate()
+    except (ConfigError, TypeError) as e:
+        raise RecognitionError(f"{where}: {e}") from None
+    activities = card["activities"]
+    if not isinstance(activities, list) or not activities or not all(
+        isinstance(a, str) for a in activities
+    ):
+        raise _field_error(where, "activities", activities, "a non-empty list of activity names")
+    if not _is_int(card["n_windows"]):
+        raise _field_error(where, "n_windows", card["n_windows"], "an integer >= 0")
+    for key in ("metrics", "history"):
+        if not isinstance(card[key], dict):
+            raise _field_error(where, key, card[key], "an object")
+    if not isinstance(card["data_fingerprint"], str):
+        raise _field_error(where, "data_fingerprint", card["data_fingerprint"], "a string")
+    sha = card["weights_sha256"]
+    if not (isinstance(sha, str) and len(sha) == 64 and all(c in "0123456789abcdef" for c in sha)):
+        raise _field_error(where, "weights_sha256", sha, "64 lowercase hex digits")
+    return feature_config, model_config, train_config
+
+
+def _card_normalisation(card: dict, where: str, model_config) -> tuple[np.ndarray, ...]:
+    """The card's input normalisation (mean, std > 0, finite) and class mask, as arrays."""
+    n, c = model_config.n_features, model_config.n_classes
+    norm = card["normalisation"]
+    if not isinstance(norm, dict) or not {"mean", "std"} <= set(norm):
+        raise _field_error(where, "normalisation", norm, "an object with mean, std (features)")
+    arrays = []
+    for key, low in (("mean", -np.inf), ("std", 0.0)):
+        v = norm[key]
+        ok = isinstance(v, list) and len(v) == n and all(
+            isinstance(x, int | float) and not isinstance(x, bool) for x in v
+        )
+        a = np.asarray(v, dtype=np.float64) if ok else None
+        big = float(np.finfo(np.float32).max)
+        if a is None or not np.all(np.abs(a) < big) or not np.all(a > low):  # NaN fails too
+            what = "finite numbers" if key == "mean" else "finite numbers > 0"
+            raise _field_error(where, f"normalisation {key}", v, f"a list of {n} {what}")
+        arrays.append(a.astype(np.float32))
+    mask = card["class_mask"]
+    if not (isinstance(mask, list) and len(mask) == c and all(isinstance(m, bool) for m in mask)
+            and any(mask)):
+        raise _field_error(where, "class_mask", mask, f"a list of {c} true/false, one true")
+    return (*arrays, np.asarray(mask, dtype=bool))
 
 
 def load_run(
@@ -363,20 +476,12 @@ def load_run(
     from safetensors import SafetensorError
     from safetensors.torch import load
 
-    from gaze_autonomy.recognition.model import Recogniser, RecogniserConfig
+    from gaze_autonomy.recognition.model import Recogniser
 
     run_dir = Path(run_dir)
     card = read_card(run_dir)
     where = str(run_dir / CARD_FILE)
-    try:
-        feature_config = FeatureConfig.from_json(card["feature_config"], f"{where} feature_config")
-        model_config = RecogniserConfig(**card["model_config"])
-        train_config = TrainConfig(**card["train_config"])
-    except (ConfigError, TypeError) as e:
-        raise RecognitionError(f"{where}: {e}") from None
-    if list(card["classes"]) != list(feature_config.class_names):
-        raise RecognitionError(f"{where}: classes {card['classes']} do not match its feature "
-                               f"config's {list(feature_config.class_names)}")
+    feature_config, model_config, train_config = _card_configs(card, where)
     if expect_features is not None:
         _check_same_config(expect_features, feature_config, f"the features asked for ({where})")
     if expect_activities is not None and set(expect_activities) != set(card["activities"]):
@@ -386,18 +491,21 @@ def load_run(
         )
     weights_path = run_dir / WEIGHTS_FILE
     if not weights_path.is_file():
-        raise RecognitionError(f"{run_dir}: no {WEIGHTS_FILE}")
+        raise RecognitionError(f"{run_dir}: no {WEIGHTS_FILE}; a recogniser run holds "
+                               f"{CARD_FILE} and {WEIGHTS_FILE}")
     data = weights_path.read_bytes()
     digest = hashlib.sha256(data).hexdigest()
     if digest != card["weights_sha256"]:
         raise RecognitionError(
-            f"{weights_path}: sha256 {digest[:12]}… differs from the card's "
-            f"{str(card['weights_sha256'])[:12]}… (corrupted or replaced weights)"
+            f"{weights_path}: sha256 {digest[:12]}… differs from the {CARD_FILE}'s "
+            f"weights_sha256 {card['weights_sha256'][:12]}…; expected the weights the card was "
+            "written with (corrupted or replaced weights)"
         )
     try:
         tensors = load(data)
     except (SafetensorError, ValueError) as e:
-        raise RecognitionError(f"{weights_path}: not a readable safetensors file ({e})") from None
+        raise RecognitionError(f"{weights_path}: not a readable safetensors file ({e}); "
+                               "must be the weights gaze-autonomy train wrote") from None
     model = Recogniser(model_config)
     expected = _parameters(model)
     if set(tensors) != set(expected) or any(
@@ -405,24 +513,10 @@ def load_run(
     ):
         raise RecognitionError(
             f"{weights_path}: tensors {sorted((k, tuple(v.shape)) for k, v in tensors.items())} "
-            "do not fit the card's network "
+            f"do not fit the network of {CARD_FILE}'s model_config; expected "
             f"{sorted((k, tuple(v.shape)) for k, v in expected.items())}"
         )
-    norm = card["normalisation"]
-    try:
-        mean = torch.tensor(norm["mean"], dtype=torch.float32)
-        std = torch.tensor(norm["std"], dtype=torch.float32)
-        mask = torch.tensor(card["class_mask"], dtype=torch.bool)
-    except (KeyError, TypeError, ValueError) as e:
-        raise RecognitionError(f"{where}: normalisation or class_mask malformed ({e})") from None
-    if mean.shape != (model_config.n_features,) or std.shape != mean.shape or mask.shape != (
-        model_config.n_classes,
-    ):
-        raise RecognitionError(
-            f"{where}: normalisation has {tuple(mean.shape)} / {tuple(std.shape)} values and "
-            f"class_mask {tuple(mask.shape)}; expected {model_config.n_features} and "
-            f"{model_config.n_classes}"
-        )
+    mean, std, mask = (torch.tensor(a) for a in _card_normalisation(card, where, model_config))
     model.load_state_dict(tensors | {"feature_mean": mean, "feature_std": std,
                                      "class_mask": mask})
     model.eval()
@@ -432,7 +526,7 @@ def load_run(
         train_config=train_config,
         activities=tuple(card["activities"]),
         data_fingerprint=card["data_fingerprint"],
-        n_windows=int(card["n_windows"]),
+        n_windows=card["n_windows"],
         history=card["history"],
         metrics=card["metrics"],
     )
