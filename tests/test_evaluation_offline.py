@@ -103,8 +103,9 @@ def test_unknown_protocols_activities_and_single_subjects_are_refused():
         plan_folds(ProtocolConfig(train_activities=("4",)), _data())
     with pytest.raises(EvaluationError, match="at least two"):
         plan_folds(ProtocolConfig(protocols=("table2",)), _data(subjects=("s01",)))
-    with pytest.raises(EvaluationError, match="no trial of activity 'cleaning_sponge'"):
-        plan_folds(ProtocolConfig(), _data(activities=("powdered_drink", "instant_coffee")))
+    with pytest.raises(EvaluationError, match="^corpus/: no trial of activity 'cleaning_sponge'"):
+        plan_folds(ProtocolConfig(), _data(activities=("powdered_drink", "instant_coffee")),
+                   where="corpus/")
 
 
 def test_a_fold_is_done_only_with_every_test_activity_on_the_current_data(tmp_path):

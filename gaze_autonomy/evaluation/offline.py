@@ -317,10 +317,13 @@ def _resolved(cfg: ProtocolConfig) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return train, test
 
 
-def plan_folds(cfg: ProtocolConfig, data: list[TrialInfo]) -> list[tuple[str, FoldSpec]]:
+def plan_folds(
+    cfg: ProtocolConfig, data: list[TrialInfo], where: str = "the data"
+) -> list[tuple[str, FoldSpec]]:
     """(protocol, fold) pairs in running order; a fold shared by protocols appears once.
 
     Each condition runs its held-out subjects in turn, so that what finishes first is whole.
+    ``where`` (the data folder) opens the error when an asked activity has no trial.
     """
     cfg.validate()
     train_acts, test_acts = _resolved(cfg)
@@ -328,7 +331,7 @@ def plan_folds(cfg: ProtocolConfig, data: list[TrialInfo]) -> list[tuple[str, Fo
     for a in (*train_acts, *test_acts):
         if a not in present:
             raise EvaluationError(
-                f"no trial of activity '{a}' in the data; it holds "
+                f"{where}: no trial of activity '{a}'; it holds "
                 f"{allowed(present) or 'no trials'}"
             )
     sweep_train = train_acts[0]
@@ -724,7 +727,7 @@ def evaluate(
     data = scan_data(data_dir)
     if not data:
         raise EvaluationError(f"{data_dir}: no recording@1 folders")
-    plan = [spec for _, spec in plan_folds(config, data)]
+    plan = [spec for _, spec in plan_folds(config, data, where=str(data_dir))]
     train, test = _resolved(config)
 
     last_written = [time.monotonic()]
