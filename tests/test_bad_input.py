@@ -526,6 +526,9 @@ COMMAND_CASES = [
     ("bench --only nothing", ["--only"]),
     ("execute --scenario make_tea", ["make_tea"]),
     ("execute --scenario {missing}.yaml", ["{missing}.yaml"]),
+    # Refused before the run (minutes long), not after it.
+    ("execute --scenario powdered_drink --out {folder}", ["{folder}"]),
+    ("execute --scenario powdered_drink --record {under_file}", ["{file}"]),
     ("train --data {missing} --out {new}", ["{missing}"]),
     ("train --data {file} --out {new}", ["{file}"]),
     ("train --data {folder} --out {new}", ["{folder}"]),

@@ -2,7 +2,8 @@
 
 ``gaze-autonomy execute --scenario NAME`` runs the activity of the scenario from its script
 (the dominant hand's verb-target sequence, no recogniser) through the PrimitiveExecutor in the
-station, prints a per-primitive table and exits non-zero when any post-condition is not met.
+station, prints a per-primitive table and exits 3 (not 1, a bug) when any post-condition is
+not met.
 Meshcat is started here, in the CLI layer, never in library code.
 """
 
@@ -56,9 +57,18 @@ def format_table(run) -> str:
     return "\n".join(lines)
 
 
+# Exit status of a run that finished but did not do the activity: 1 means a bug, 2 bad input.
+POST_CONDITION_NOT_MET = 3
+
+
 def _cmd_execute(args) -> int:
     from gaze_autonomy.autonomy.execute import run_intent
+    from gaze_autonomy.io_atomic import check_output_file
 
+    # Outputs are checked before the run, which takes minutes, not after it.
+    for option, path in (("--out", args.out), ("--record", args.record)):
+        if path:
+            check_output_file(Path(path), option)
     scenario, steps = scenario_intent(args.scenario)
     meshcat = None
     if args.meshcat or args.record:
@@ -89,7 +99,7 @@ def _cmd_execute(args) -> int:
         print(f"recording: {args.record}")
     if args.out:
         write_text_atomic(Path(args.out), json.dumps(run.to_json(), indent=2) + "\n")
-    return 0 if run.success else 1
+    return 0 if run.success else POST_CONDITION_NOT_MET
 
 
 def register(subparsers) -> None:
