@@ -118,5 +118,9 @@ def test_feature_config_errors_name_the_field():
         FeatureConfig(window_steps=0)
     assert parse_features("goa+goas,HO") == ("HO", "GOA", "GOAS")
     assert FeatureConfig.from_json(FeatureConfig().to_json()) == FeatureConfig()
+    partial = FeatureConfig().to_json()
+    del partial["window_steps"]
+    with pytest.raises(ConfigError, match="card feature_config: expected exactly the keys"):
+        FeatureConfig.from_json(partial, "card feature_config")
     with pytest.raises(ConfigError, match="--features"):
         parse_features("HOGO")

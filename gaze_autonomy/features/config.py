@@ -119,8 +119,10 @@ class FeatureConfig:
     def from_json(cls, d: dict, where: str = "feature config") -> "FeatureConfig":
         known = {"features", "window_steps", "n_feature_objects", "n_target_slots",
                  "min_valid_fraction"}
-        if not isinstance(d, dict) or set(d) - known:
-            raise ConfigError(f"{where}: expected keys {allowed(known)}; got {d!r}")
+        # Every key: a card written by this version has them all, and a missing one would
+        # quietly become its default, a model read with other features than it was trained on.
+        if not isinstance(d, dict) or set(d) != known:
+            raise ConfigError(f"{where}: expected exactly the keys {allowed(known)}; got {d!r}")
         try:
             return cls(**d)
         except ConfigError as e:
