@@ -1,0 +1,40 @@
+"""The closed-loop run record: what a run leaves behind survives JSON, and its counts follow its events."""
+
+import json
+import math
+
+import pytest
+
+from gaze_autonomy.errors import EvaluationError
+from gaze_autonomy.loop.records import LoopEvent, LoopRun
+
+
+def _run():
+    return LoopRun("powdered_drink", 3, "recogniser", faults=("noise",), completed=True,
+                   time_s=120.5, n_primitives=21, primitives_done=21, idle_s=30.0, events=[
+                       LoopEvent(1.0, "intent_onset", "reach", "spoon"),
+                       LoopEvent(1.8, "trigger", "reach", "spoon", correct=True, latency_ms=800.0),
+                       LoopEvent(9.0, "trigger", "reach", "mug", correct=False, latency_ms=10.0),
+                       LoopEvent(40.0, "trigger", "reach", "mug", correct=False, during_idle=True),
+                       LoopEvent(9.3, "veto"),
+                   ])
+
+
+def test_a_run_survives_json_and_counts_its_events():
+    run = _run()
+    d = json.loads(json.dumps(run.to_json()))
+    assert d["wrong_triggers"] == 1 and d["false_triggers_idle"] == 1 and d["vetoes"] == 1
+    assert math.isnan(d["wall_time_s"] or math.nan)
+    back = LoopRun.from_json(d)
+    assert back.events == run.events and back.faults == ("noise",) and back.time_s == 120.5
+
+
+def test_unknown_trigger_fault_or_event_kind_is_refused_by_name():
+    with pytest.raises(EvaluationError, match="trigger 'gaze'.*dwell, intent, recogniser"):
+        LoopRun("x", 0, "gaze")
+    with pytest.raises(EvaluationError, match="faults"):
+        LoopRun("x", 0, "dwell", faults=("wind",))
+    with pytest.raises(EvaluationError, match="kind 'boom'"):
+        LoopEvent(0.0, "boom")
+    with pytest.raises(EvaluationError, match="missing field 'seed'"):
+        LoopRun.from_json({"scenario": "x", "events": []})
