@@ -8,6 +8,7 @@ from gaze_autonomy.errors import RecordingError
 from gaze_autonomy.features.config import FeatureConfig
 from gaze_autonomy.features.dataset import load_trials, windows
 from gaze_autonomy.features.windows import gather_windows
+from gaze_autonomy.recording.io import read_recording
 
 CONFIG = FeatureConfig()
 
@@ -58,3 +59,21 @@ def test_subjects_paths_and_the_cache(tiny_corpus, trials, tmp_path):
         assert a.fingerprint == c.fingerprint and a.objects == c.objects
     with pytest.raises(RecordingError, match="no trial of activity instant_coffee"):
         load_trials(tiny_corpus, "instant_coffee", CONFIG)
+
+
+def test_dominant_hand_features_empty_the_other_hand_s_block(tiny_corpus, trials):
+    """hands='dominant' (the closed loop's input: the gripper is the only acting hand)."""
+    dominant = FeatureConfig(hands="dominant")
+    one = load_trials(tiny_corpus, "powdered_drink", dominant, subjects=[trials[0].subject])
+    both = [t for t in trials if t.subject == trials[0].subject]
+    hands = ("left", "right")
+    for a, b in zip(one, both, strict=True):
+        dom = read_recording(a.folder).meta.dominant_hand
+        own, other = 1 + hands.index(dom), 2 - hands.index(dom)  # channels: GO, LHO, RHO, …
+        assert not a.channels[:, :, other].any() and b.channels[:, :, other].any()
+        np.testing.assert_array_equal(a.channels[:, :, own], b.channels[:, :, own])
+        np.testing.assert_array_equal(a.label, b.label)
+    assert FeatureConfig.from_json(dominant.to_json()) == dominant
+    assert "hands" not in CONFIG.to_json()  # both hands: the keys of every earlier card
+    with pytest.raises(Exception, match="hands is 'left'; expected one of both, dominant"):
+        FeatureConfig(hands="left")

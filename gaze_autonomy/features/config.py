@@ -18,6 +18,13 @@ usage accounted for <1 % of the entire dataset". So two numbers, not one:
 Blocks of the per-step vector are feature-major: all GO one-hots (slots Object 1 … n, then
 the support surface), then the left-hand one-hots, the right-hand one-hots, GOA, GOAS — each
 block only when its group is selected (HO selects both hand blocks).
+
+``hands``: "both" (the paper's: each hand's object) or "dominant" (the other hand's block is
+always empty). In the closed loop the robot's gripper is the operator's only acting hand and
+fills the dominant hand's block, so a model trained with ``hands="dominant"`` sees in training
+what it sees in the loop. A card written before this field existed has no ``hands`` key and
+means "both"; ``to_json`` writes the key only for "dominant", so the keys of models and
+evaluation folds trained with both hands are unchanged.
 """
 
 from dataclasses import asdict, dataclass, field
@@ -30,6 +37,7 @@ FEATURE_GROUPS = ("HO", "GO", "GOA", "GOAS")
 CHANNELS = ("GO", "LHO", "RHO", "GOA", "GOAS")
 CHANNEL_GROUP = {"GO": "GO", "LHO": "HO", "RHO": "HO", "GOA": "GOA", "GOAS": "GOAS"}
 VERB_CLASSES = ("reach", "move", "set_down", "manipulate")
+HAND_MODES = ("both", "dominant")
 
 
 @dataclass(frozen=True)
@@ -45,6 +53,8 @@ class FeatureConfig:
     n_target_slots: int = 3
     # A window whose steps are less than this share valid (gaze ray) carries no prediction.
     min_valid_fraction: float = 0.5
+    # "both" hands' objects, or the "dominant" hand's alone (module docstring).
+    hands: str = "both"
     channels: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -76,6 +86,10 @@ class FeatureConfig:
             raise ConfigError(
                 f"feature config n_target_slots ({self.n_target_slots}) exceeds "
                 f"n_feature_objects ({self.n_feature_objects}); a target slot needs an input slot"
+            )
+        if self.hands not in HAND_MODES:
+            raise ConfigError(
+                f"feature config hands is {self.hands!r}; expected one of {allowed(HAND_MODES)}"
             )
         fraction = self.min_valid_fraction
         if (not isinstance(fraction, int | float) or isinstance(fraction, bool)
@@ -113,6 +127,8 @@ class FeatureConfig:
         d = asdict(self)
         d.pop("channels")
         d["features"] = list(self.features)
+        if self.hands == "both":
+            d.pop("hands")  # the paper's, and every card's before the field (module docstring)
         return d
 
     @classmethod
@@ -121,8 +137,12 @@ class FeatureConfig:
                  "min_valid_fraction"}
         # Every key: a card written by this version has them all, and a missing one would
         # quietly become its default, a model read with other features than it was trained on.
-        if not isinstance(d, dict) or set(d) != known:
-            raise ConfigError(f"{where}: expected exactly the keys {allowed(known)}; got {d!r}")
+        # The one exception is ``hands``, absent exactly when "both" (module docstring).
+        if not isinstance(d, dict) or set(d) not in (known, known | {"hands"}):
+            raise ConfigError(
+                f"{where}: expected exactly the keys {allowed(known)} (and 'hands' for a "
+                f"model of the dominant hand alone); got {d!r}"
+            )
         try:
             return cls(**d)
         except ConfigError as e:

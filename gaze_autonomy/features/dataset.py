@@ -25,7 +25,7 @@ from gaze_autonomy import __version__
 from gaze_autonomy.activity_objects import ActivityObjects, activity_objects
 from gaze_autonomy.errors import RecordingError, allowed
 from gaze_autonomy.features.config import VERB_CLASSES, FeatureConfig
-from gaze_autonomy.features.hand_objects import hand_objects
+from gaze_autonomy.features.hand_objects import hand_objects, keep_dominant_hand
 from gaze_autonomy.features.indexing import object_ranks, rolling_object_order, target_classes
 from gaze_autonomy.features.windows import (
     gather_windows,
@@ -130,6 +130,8 @@ def trial_features(
     goas = table.goas_rad_s[:, cols]
     meshes = [targets.meshes[targets.names.index(name)] for name in objects]
     hands, hand_source = hand_objects(recording, table.t_s, objects, meshes)
+    if config.hands == "dominant":
+        hands = keep_dominant_hand(hands, recording.meta.dominant_hand)
     channels = step_channels(go_code, goa, goas, hands)
     order = rolling_object_order(go_code, goa[:, :n], config.window_steps)
     slots = slot_columns(order, config.n_feature_objects)

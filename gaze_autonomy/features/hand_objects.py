@@ -21,6 +21,7 @@ Codes are positions in the given object list; -1 is an empty hand (or an object 
 
 import numpy as np
 
+from gaze_autonomy.errors import RecordingError, allowed
 from gaze_autonomy.gaze.gaze_table import body_poses_at
 from gaze_autonomy.recording.labels import RELEASING_SUBVERBS
 from gaze_autonomy.recording.types import HAND_BODIES, HANDS, LabelSegment, Recording
@@ -35,6 +36,17 @@ RIGID_TOLERANCE_RAD = 0.05
 MOVING_M = 0.01
 MAX_GRASP_DISTANCE_M = 0.3
 MAX_POSE_GAP_S = 0.1
+
+
+def keep_dominant_hand(codes: np.ndarray, dominant_hand: str) -> np.ndarray:
+    """``codes`` (T, 2) with the non-dominant hand's column emptied (FeatureConfig.hands)."""
+    if dominant_hand not in HANDS:
+        raise RecordingError(
+            f"dominant_hand {dominant_hand!r} is not a hand; allowed: {allowed(HANDS)}"
+        )
+    out = np.array(codes, dtype=np.int64, copy=True)
+    out[:, 1 - HANDS.index(dominant_hand)] = EMPTY
+    return out
 
 
 def hand_objects_from_labels(

@@ -10,7 +10,8 @@ def _train_command(args) -> str:
              "--features", args.features, "--window", str(args.window), "--epochs",
              str(args.epochs), "--seed", str(args.seed)]
     for flag, value, default in (("--lr", args.lr, 1e-3), ("--threads", args.threads, 1),
-                                 ("--stride", args.stride, 1), ("--subjects", args.subjects, None)):
+                                 ("--stride", args.stride, 1), ("--subjects", args.subjects, None),
+                                 ("--hands", args.hands, "both")):
         if value != default:
             words += [flag, str(value)]
     return shlex.join(words + ["--out", args.out])
@@ -24,7 +25,7 @@ def _cmd_train(args) -> int:
     check_output_dir(Path(args.out), "--out")  # before the training, not after it
 
     feature_config = FeatureConfig(features=parse_features(args.features),
-                                   window_steps=args.window)
+                                   window_steps=args.window, hands=args.hands)
     train_config = TrainConfig(epochs=args.epochs, seed=args.seed, lr=args.lr,
                                threads=args.threads, window_stride=args.stride)
     subjects = args.subjects.split(",") if args.subjects else None
@@ -77,6 +78,9 @@ def register(subparsers) -> None:
     p.add_argument("--stride", type=int, default=1,
                    help="train on every k-th labelled window (default 1: all, the paper's)")
     p.add_argument("--subjects", help="comma-separated subject ids to train on (default all)")
+    p.add_argument("--hands", default="both", choices=("both", "dominant"),
+                   help="hand objects of both hands (default, the paper's) or the dominant "
+                        "hand's alone (the closed loop's: the gripper is the only acting hand)")
     p.add_argument("--cache", help="folder for cached per-trial features")
     p.add_argument("--out", required=True, help="run folder to write")
     p.set_defaults(func=_cmd_train)

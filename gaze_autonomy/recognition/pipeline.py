@@ -15,7 +15,7 @@ from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from gaze_autonomy.activity_objects import ActivityObjects
-from gaze_autonomy.features.hand_objects import hand_objects
+from gaze_autonomy.features.hand_objects import hand_objects, keep_dominant_hand
 from gaze_autonomy.features.playback import RecordingPlayback
 from gaze_autonomy.features.systems import FeatureExtractor
 from gaze_autonomy.gaze.gaze_table import GazeConfig
@@ -61,6 +61,8 @@ def build_pipeline(
     period_s = 1.0 / float(recording.meta.gaze_rate_hz)
     meshes = [targets.meshes[targets.names.index(name)] for name in activity.objects]
     hands, _ = hand_objects(recording, np.asarray(recording.gaze.t_s), activity.objects, meshes)
+    if trained.feature_config.hands == "dominant":
+        hands = keep_dominant_hand(hands, recording.meta.dominant_hand)
     plant = _pose_plant(targets.names)
     builder = DiagramBuilder()
     playback = builder.AddSystem(
