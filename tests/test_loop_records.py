@@ -1,4 +1,4 @@
-"""The closed-loop run record: what a run leaves behind survives JSON, and its counts follow its events."""
+"""The closed-loop run record: it survives JSON, and its counts follow its events."""
 
 import json
 import math

@@ -21,7 +21,7 @@ FAULTS = ("dropout", "noise", "offset", "latency", "nudge")
 EVENT_KINDS = (
     "intent_onset",  # the operator starts intending primitive `index` (verb, target)
     "trigger",  # the executor armed a pair and started planning it (verb, target, correct)
-    "primitive",  # the executor reported a primitive (outcome done/aborted/refused, post_condition_met)
+    "primitive",  # the executor reported a primitive (outcome, post_condition_met)
     "veto",  # the operator pressed veto
     "retarget",  # the executor replanned a reach to another target
     "ik_failure",  # a plan refused for an IK reason
