@@ -28,7 +28,7 @@ DEFAULT_MODEL_NAME = "recogniser"
 
 def default_model_dir() -> Path:
     """The bundled recogniser: ``models/recogniser`` (``gaze_autonomy/_models`` in a wheel)."""
-    from gaze_autonomy.scene.packages import models_dir
+    from gaze_autonomy.packages import models_dir
 
     return models_dir() / DEFAULT_MODEL_NAME
 
