@@ -291,3 +291,18 @@ class DwellTrigger(LeafSystem):
         state = DwellState.from_vector(context.get_discrete_state(self._state).value())
         target = self._columns[state.fired_column] if state.fired_column >= 0 else None
         output.set_value(slot_names(self._names, target))
+
+
+def build_dwell_trigger(builder, parts):
+    """The loop's ``dwell`` trigger (``loop.diagram.TRIGGER_BUILDERS``): a DwellTrigger fed by
+    the gaze sensor and the station; the executor's ``records`` are connected to its
+    ``records`` input once the executor is added (``loop.diagram``)."""
+    from gaze_autonomy.loop.diagram import TriggerPorts
+
+    trigger = builder.AddNamedSystem("dwell_trigger", DwellTrigger.for_station(parts.handles))
+    for name in ("gaze_object_index", "gaze_valid"):
+        builder.Connect(parts.sensor.GetOutputPort(name), trigger.GetInputPort(name))
+    builder.Connect(parts.station.GetOutputPort("grasp.state"), trigger.GetInputPort("grasp_state"))
+    builder.Connect(parts.station.GetOutputPort("body_poses"), trigger.GetInputPort("body_poses"))
+    return TriggerPorts(trigger.GetOutputPort("pair_probabilities"),
+                        trigger.GetOutputPort("target_names"), None, trigger)

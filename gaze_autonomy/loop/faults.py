@@ -41,6 +41,7 @@ from gaze_autonomy.gaze.camera import pixels_to_rays, project_points
 from gaze_autonomy.loop.dwell import seated_on
 from gaze_autonomy.loop.records import FAULTS
 from gaze_autonomy.recording.types import CameraIntrinsics
+from gaze_autonomy.scene.catalogue import object_spec
 
 DEFAULT_FAULT_CONFIG = Path(__file__).resolve().parent / "config" / "faults.yaml"
 TRACKER_FAULTS = ("dropout", "noise", "offset", "latency")
@@ -317,3 +318,57 @@ def nudge_object(handles, root_context, name: str, dxy_m) -> tuple[str, ...]:
         plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity.Zero())
     sync_grasp_proxies(handles, root_context)
     return moved
+
+
+# --- the loop's plug-in -------------------------------------------------------------------------
+def insert_tracker_faults(builder, parts, faults: Sequence[str], gaze_ports: dict) -> dict:
+    """The loop's ``FAULT_BUILDER``: a TrackerFaults between the operator's four gaze ports
+    and the reconstructor (when a tracker fault is asked for), and the nudge's monitor in
+    ``parts.monitors`` (when ``nudge`` is). Returns the ports the reconstructor reads."""
+    faults = check_faults(faults)
+    if "nudge" in faults:
+        parts.monitors.append(nudge_monitor(parts, nudge_offset(parts.seed)))
+    if not any(f in TRACKER_FAULTS for f in faults):
+        return gaze_ports
+    system = builder.AddNamedSystem("tracker_faults", TrackerFaults(
+        parts.operator.setup.camera, faults, seed=parts.seed))
+    for name, port in gaze_ports.items():
+        builder.Connect(port, system.GetInputPort(name))
+    return {name: system.GetOutputPort(name) for name in gaze_ports}
+
+
+def nudge_monitor(parts, dxy_m):
+    """A monitor ``(root_context) -> [LoopEvent]`` for run_loop: once, when the executor starts
+    executing the first reach whose target is not a lid on its seat, that target is nudged by
+    ``dxy_m``. Its one flag (nudged yet) lives in the closure: the fault is outside the
+    diagram, acting on its context between steps, as a person knocking the table would."""
+    from gaze_autonomy.autonomy.modes import Mode
+    from gaze_autonomy.loop.records import LoopEvent
+
+    names = tuple(parts.handles.object_names)
+    nudged = []
+
+    def monitor(root_context):
+        if nudged:
+            return []
+        executor = parts.executor
+        context = executor.GetMyContextFromRoot(root_context)
+        if int(executor.GetOutputPort("mode").Eval(context)[0]) != Mode.EXECUTING.value:
+            return []
+        verb, _, rest = executor.GetOutputPort("current_primitive").Eval(context).partition(" ")
+        target = rest.split(" ")[0]
+        if verb != "reach" or target not in names:
+            return []
+        plant_context = parts.handles.plant.GetMyContextFromRoot(root_context)
+        X_WO = {n: b.EvalPoseInWorld(plant_context).GetAsMatrix4()
+                for n, b in zip(names, parts.handles.object_bodies, strict=True)}
+        host = object_spec(target).fits_on
+        if host in X_WO and seated_on(target, host, X_WO):
+            return []
+        moved = nudge_object(parts.handles, root_context, target, dxy_m)
+        nudged.append(target)
+        return [LoopEvent(root_context.get_time(), "fault", target=target,
+                          detail=f"nudge {'+'.join(moved)} by ({dxy_m[0]:+.3f}, "
+                                 f"{dxy_m[1]:+.3f}) m")]
+
+    return monitor
