@@ -25,6 +25,7 @@ from gaze_autonomy.errors import GazeAutonomyError
 
 COMMAND_MODULES = (
     "gaze_autonomy.scene.commands",  # view, models
+    "gaze_autonomy.loop.commands",  # simulate, diagram
     "gaze_autonomy.recording.commands",  # import
     "gaze_autonomy.gaze.commands",  # gaze
     "gaze_autonomy.human.commands",  # generate, replay

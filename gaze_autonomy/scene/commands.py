@@ -1,8 +1,9 @@
-"""Subcommands of the scene area: ``view``, ``models`` and ``diagram``.
+"""Subcommands of the scene area: ``view`` and ``models``.
 
 Each is a thin layer over a library function (``station.simulate_scripted``,
-``object_models.write_object_models``, ``export_station_diagram``). Meshcat is started here,
-in the CLI layer, never in library code.
+``object_models.write_object_models``). ``export_station_diagram`` and ``stable_graphviz``
+serve ``gaze-autonomy diagram`` (in ``loop/commands.py``, which exports every diagram).
+Meshcat is started here, in the CLI layer, never in library code.
 """
 
 import argparse
@@ -130,14 +131,6 @@ def _cmd_models(args) -> int:
     return 0
 
 
-def _cmd_diagram(args) -> int:
-    for path in export_station_diagram(args.scenario, Path(args.out)):
-        print(path)
-    if not shutil.which("dot"):
-        print("graphviz 'dot' not found: wrote .dot only", file=sys.stderr)
-    return 0
-
-
 def _positive_seconds(text: str) -> float:
     try:
         value = float(text)
@@ -167,8 +160,3 @@ def register(subparsers) -> None:
         "--check", action="store_true", help="only check the committed files are up to date"
     )
     p.set_defaults(func=_cmd_models)
-
-    p = subparsers.add_parser("diagram", help="export the station diagram (Graphviz .dot/.svg)")
-    p.add_argument("--out", default="diagrams", help="output folder (diagrams/)")
-    p.add_argument("--scenario", default="powdered_drink", help="scenario to build")
-    p.set_defaults(func=_cmd_diagram)

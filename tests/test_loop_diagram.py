@@ -1,0 +1,106 @@
+"""The closed-loop diagram: a short stretch of the powdered drink as a smoke test, the
+recogniser's probabilities reaching the executor, the overlays, the committed diagrams."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gaze_autonomy.loop.diagram import build_loop_diagram
+from gaze_autonomy.loop.records import LoopRun
+from gaze_autonomy.loop.run import run_loop
+from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.scene.station import make_simulator
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_under_the_intent_trigger_the_first_reach_fires_at_the_operators_go_time():
+    # Stopped right after the first trigger, before the executor plans it.
+    out = run_loop("powdered_drink", "intent", seed=0, max_time_s=4.0,
+                   until=lambda log: any(e.kind == "trigger" for e in log.events))
+    run = out.run
+    assert isinstance(run, LoopRun) and run.trigger == "intent" and not run.completed
+    onset = [e for e in run.events if e.kind == "intent_onset"]
+    assert (onset[0].verb, onset[0].target) == ("reach", "pitcher_lid")
+    triggers = [e for e in run.events if e.kind == "trigger"]
+    assert len(triggers) == 1
+    first = triggers[0]
+    assert (first.verb, first.target, first.correct, first.during_idle) == (
+        "reach", "pitcher_lid", True, False)
+    # The intent's go time is its onset + the eyes' arrival + the lead (~0.56 s); the executor
+    # arms after its dwell (0.25 s) and plans at its next 10 ms update.
+    go_s = out.samples.intent[-1, 6]
+    assert first.t_s == pytest.approx(go_s + 0.25, abs=0.03)
+    assert first.latency_ms == pytest.approx((first.t_s - onset[0].t_s) * 1e3)
+    assert run.count("veto") == run.count("safety_violation") == run.wrong_triggers == 0
+    assert out.sim_time_s == pytest.approx(first.t_s, abs=0.01)
+    # The operator's samples, one per 60 Hz update from t = 0.
+    t = out.samples.t_s
+    assert np.allclose(np.diff(t), 1 / 60) and t[0] == 0.0 and t[-1] <= out.sim_time_s
+    assert out.samples.uv_px.shape == (len(t), 2) and out.samples.truth.shape == (len(t), 5)
+    assert out.status[-1][1] == "planning: reach pitcher_lid"
+
+
+def test_the_recogniser_output_reaches_the_executor_in_its_slots():
+    parts = build_loop_diagram("powdered_drink", "recogniser", seed=0)
+    simulator = make_simulator(parts.diagram, parts.handles)
+    simulator.Initialize()
+    root = simulator.get_mutable_context()
+    simulator.AdvanceTo(1.4)  # the 1.25 s window is full
+    rec = parts.recogniser.GetMyContextFromRoot(root)
+    ex = parts.executor.GetMyContextFromRoot(root)
+    order = parts.extractor.GetOutputPort("object_order").Eval(
+        parts.extractor.GetMyContextFromRoot(root))
+    pair = parts.recogniser.GetOutputPort("pair_probabilities").Eval(rec)
+    p = parts.executor.GetInputPort("pair_probabilities").Eval(ex)
+    names = parts.executor.GetInputPort("target_names").Eval(ex)
+    assert np.isfinite(pair).all() and pair.sum() == pytest.approx(1.0, abs=1e-5)
+    assert names == (*order[:3], "table")
+    assert np.allclose(p, pair)  # the bundled model's classes are the executor's slot order
+    # The person wants the pitcher lid (and looks at it): reach is the verb, the lid or its
+    # pitcher the target.
+    best = int(np.argmax(p))
+    assert VERBS[best // 4] == "reach" and names[best % 4] in ("pitcher_lid", "pitcher")
+    # The operator's hands are empty and so is the gripper: no hand object yet.
+    hands = parts.hand_objects.GetOutputPort("hand_objects").Eval(
+        parts.hand_objects.GetMyContextFromRoot(root))
+    assert hands.tolist() == [-1.0, -1.0]
+
+
+def test_the_overlays_exist_from_the_first_frame():
+    from pydrake.geometry import Meshcat
+
+    from gaze_autonomy.viz.overlays import LoopOverlays
+
+    meshcat = Meshcat()
+    parts = build_loop_diagram("powdered_drink", "intent", seed=0, meshcat=meshcat)
+    paths = ["/loop/ray", "/loop/hit"] + [LoopOverlays.halo_path(n) for n in parts.object_names]
+    assert all(meshcat.HasPath(p) for p in paths)  # created with the system, before any frame
+    meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
+    simulator = make_simulator(parts.diagram, parts.handles)
+    simulator.Initialize()  # the first frame (t = 0) is published here
+    simulator.AdvanceTo(0.5)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
+    page = meshcat.StaticHtml()
+    assert all(meshcat.HasPath(p) for p in paths)
+    assert "loop" in page and len(page) > 100_000
+
+
+def test_committed_diagrams_match_the_code(tmp_path):
+    """diagrams/*.dot are what `gaze-autonomy diagram --out diagrams/` writes today."""
+    from gaze_autonomy.loop.commands import diagram_builders, export_diagrams
+
+    written = export_diagrams(tmp_path)
+    names = sorted(diagram_builders())
+    assert sorted(p.stem for p in written if p.suffix == ".dot") == names
+    for name in names:
+        committed = REPO / "diagrams" / f"{name}.dot"
+        assert (tmp_path / f"{name}.dot").read_text() == committed.read_text(), (
+            f"the {name} diagram changed: run `gaze-autonomy diagram --out diagrams/` and "
+            "commit the result")
+    loop = (tmp_path / "loop_recogniser.dot").read_text()
+    for system in ("operator", "gaze_rays", "gaze_sensor", "features", "recogniser",
+                   "recogniser_to_executor", "executor", "safety_monitor", "station"):
+        assert system in loop

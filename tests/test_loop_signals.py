@@ -1,0 +1,127 @@
+"""The closed loop's glue on fixed inputs: the recogniser → executor slot mapping, the intent
+trigger, the recipe's subverb, the gripper's hand objects, the proposal (pure functions)."""
+
+import numpy as np
+import pytest
+
+from gaze_autonomy.autonomy.executor import PrimitiveRecord
+from gaze_autonomy.errors import ConfigError
+from gaze_autonomy.features.config import FeatureConfig
+from gaze_autonomy.human.activity import SUBVERBS, load_activity
+from gaze_autonomy.loop import signals
+from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.viz.overlays import (
+    add_caption_to_html,
+    caption_timeline,
+    probability_colour,
+    ray_pose,
+    target_probabilities,
+)
+
+STATION = ("pitcher", "pitcher_lid", "mug", "spoon")
+
+
+def test_recogniser_classes_land_in_the_executor_slots_of_the_current_object_order():
+    classes = FeatureConfig().class_names  # 'reach:object_1' ... 'manipulate:support_surface'
+    slots = signals.class_slots(classes)
+    pair = np.zeros(len(classes))
+    pair[classes.index("move:object_2")] = 0.7
+    pair[classes.index("set_down:support_surface")] = 0.2
+    pair[classes.index("manipulate:object_1")] = 0.1
+    order = ("spoon", "pitcher", "mug", "", "table")  # Object 1..4, then the support surface
+    p, names = signals.recogniser_to_executor(pair, slots, order)
+    p = p.reshape(len(VERBS), 4)
+    assert names == ("spoon", "pitcher", "mug", "table")
+    assert p[VERBS.index("move"), 1] == 0.7  # move pitcher
+    assert p[VERBS.index("set_down"), 3] == 0.2  # set down on the table
+    assert p[VERBS.index("manipulate"), 0] == 0.1  # manipulate spoon
+    assert p.sum() == pytest.approx(1.0)
+
+
+def test_an_absent_slot_has_no_name_and_nan_is_passed_on():
+    slots = signals.class_slots(FeatureConfig().class_names)
+    order = ("mug", "", "", "", "table")
+    p, names = signals.recogniser_to_executor(np.full(16, np.nan), slots, order)
+    assert names == ("mug", "", "", "table")
+    assert np.isnan(p).all()
+
+
+def test_object_classes_beyond_the_executor_slots_are_dropped_and_bad_classes_refused():
+    slots = signals.class_slots(("reach:object_1", "reach:object_4", "move:support_surface"))
+    assert slots.tolist() == [[0, 0], [0, -1], [1, 3]]
+    with pytest.raises(ConfigError, match="verb must be"):
+        signals.class_slots(("fly:object_1",))
+    with pytest.raises(ConfigError, match="target must be"):
+        signals.class_slots(("reach:kettle",))
+
+
+def test_the_intent_trigger_is_one_hot_from_the_go_time_on():
+    # primitive 3, manipulate the pitcher (column 0) holding the spoon (column 3), stir.
+    intent = [3, VERBS.index("manipulate"), 0, 3, SUBVERBS.index("stir"), 10.0, 10.6, 0]
+    before = signals.intent_to_executor(intent, 10.5, STATION, SUBVERBS)
+    assert not before[0].any() and before[1] == ("",) * 4 and before[2] == ""
+    p, names, subverb = signals.intent_to_executor(intent, 10.6, STATION, SUBVERBS)
+    assert p.reshape(4, 4)[VERBS.index("manipulate"), 0] == 1.0 and p.sum() == 1.0
+    assert names == ("pitcher", "", "", "") and subverb == "stir"
+    table = [5, VERBS.index("set_down"), len(STATION), 3, -1, 0.0, 0.5, 0]
+    assert signals.intent_to_executor(table, 1.0, STATION, SUBVERBS)[1][0] == "table"
+    none = [-1, -1, -1, -1, -1, np.nan, np.nan, 0]
+    assert not signals.intent_to_executor(none, 99.0, STATION, SUBVERBS)[0].any()
+
+
+def _done(verb, target, held, subverb=""):
+    return PrimitiveRecord(verb, target, subverb, held, "done", True, "")
+
+
+def test_the_recipe_gives_the_next_manipulation_of_the_held_object_on_its_target():
+    script = signals.script_manipulations(load_activity("powdered_drink").primitives("dominant"))
+    assert script[:3] == (("pitcher_lid", "pitcher", "open"), ("spoon", "pitcher", "stir"),
+                          ("spoon", "pitcher", "scoop"))
+    records = [_done("reach", "spoon", "")]
+    assert signals.script_subverb(script, records, "spoon", "pitcher") == "stir"
+    records.append(_done("manipulate", "pitcher", "spoon", "stir"))
+    assert signals.script_subverb(script, records, "spoon", "pitcher") == "scoop"
+    assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
+    records += [_done("manipulate", "pitcher", "spoon", "scoop")] * 2
+    assert signals.script_subverb(script, records, "spoon", "pitcher") == ""  # recipe is past it
+    assert signals.script_subverb(script, records, "", "pitcher") == ""
+
+
+def test_the_favoured_manipulation_target_and_the_proposal():
+    p = np.zeros((4, 4))
+    p[VERBS.index("manipulate"), 2] = 0.4
+    p[VERBS.index("reach"), 0] = 0.9
+    assert signals.manipulate_target(p.ravel(), ("spoon", "pitcher", "mug", "table")) == "mug"
+    assert signals.manipulate_target(np.zeros(16), ("spoon", "", "", "table")) == ""
+    assert signals.proposal_from_primitive("manipulate pitcher (stir)", STATION).tolist() == [
+        VERBS.index("manipulate"), 0]
+    assert signals.proposal_from_primitive("set_down table", STATION).tolist() == [2, 4]
+    assert np.isnan(signals.proposal_from_primitive("", STATION)).all()
+    assert np.isnan(signals.proposal_from_primitive("reach kettle", STATION)).all()
+
+
+def test_the_gripper_object_fills_the_dominant_hand_and_the_other_stays_empty():
+    objects = ("pitcher", "pitcher_lid", "mug", "spoon")  # the activity's order
+    station = ("mug", "pitcher", "pitcher_lid", "spoon")
+    assert signals.hand_objects_from_grasp(3, station, objects, "right").tolist() == [-1, 3]
+    assert signals.hand_objects_from_grasp(0, station, objects, "left").tolist() == [2, -1]
+    assert signals.hand_objects_from_grasp(-1, station, objects, "right").tolist() == [-1, -1]
+
+
+def test_overlay_colours_ray_and_caption():
+    names = ("spoon", "pitcher", "", "table")
+    p = np.zeros((4, 4))
+    p[0, 1], p[3, 1], p[1, 0] = 0.5, 0.3, 0.2
+    assert target_probabilities(p.ravel(), names, ("pitcher", "mug", "spoon")).tolist() == [
+        0.8, 0.0, 0.2]
+    assert probability_colour(np.nan) == probability_colour(0.0) != probability_colour(1.0)
+    X, length = ray_pose([0, 0, 1], [0, 0, -2], [0, 0, 0.25])
+    assert length == pytest.approx(0.75) and X.translation() == pytest.approx([0, 0, 0.625])
+    assert ray_pose([0, 0, 1], [np.nan] * 3, [0, 0, 0]) is None
+    timeline = caption_timeline([(0.0, "idle"), (2.0, "executing: reach mug")],
+                                [(1.0, "reach mug")])
+    assert [t for t, _ in timeline] == [0.0, 1.0, 2.0]
+    assert timeline[-1][1] == "robot: executing: reach mug\nperson wants: reach mug"
+    page = add_caption_to_html("<html><body></body></html>", [(0.0, "a </script> b")])
+    assert page.index("loop-caption") < page.index("</body>")
+    assert "a </script> b" not in page
