@@ -21,8 +21,7 @@ from gaze_autonomy.io_atomic import (
 )
 
 RECORDING_FPS = 30.0
-# The diagrams `gaze-autonomy diagram` exports (name -> how it is built), all for the
-# powdered drink: the loop's structure does not depend on the activity.
+# The activity of the committed diagrams/ (the loop's structure does not depend on it).
 DIAGRAM_ACTIVITY = "powdered_drink"
 
 
@@ -115,36 +114,40 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
-def diagram_builders() -> dict:
-    """name -> a function returning the built Diagram, for every diagram the package assembles."""
+def diagram_builders(activity=DIAGRAM_ACTIVITY) -> dict:
+    """name -> a function returning the built Diagram, for every diagram the package
+    assembles, for ``activity`` (its scenario for the station and the executor)."""
     from gaze_autonomy.autonomy.execute import build_execute_diagram
+    from gaze_autonomy.human.activity import load_activity, scenario_file
     from gaze_autonomy.loop.diagram import build_loop_diagram
     from gaze_autonomy.scene.scenario import load_scenario
     from gaze_autonomy.scene.station import build_station
 
+    act = load_activity(activity)  # refused here, before anything is built or written
+
     def scenario():
-        return load_scenario(DIAGRAM_ACTIVITY)
+        return load_scenario(scenario_file(act))
 
     return {
         "station": lambda: build_station(scenario())[0],
         "execute": lambda: build_execute_diagram(scenario())[0],
-        "loop_recogniser": lambda: build_loop_diagram(DIAGRAM_ACTIVITY, "recogniser").diagram,
-        "loop_intent": lambda: build_loop_diagram(DIAGRAM_ACTIVITY, "intent").diagram,
+        "loop_recogniser": lambda: build_loop_diagram(act, "recogniser").diagram,
+        "loop_intent": lambda: build_loop_diagram(act, "intent").diagram,
     }
 
 
-def export_diagrams(out_dir: Path, names=None) -> list[Path]:
-    """Writes each diagram as ``NAME.dot`` (and ``NAME.svg`` when Graphviz's ``dot`` is
-    installed) into ``out_dir``; returns the files written. The .dot text is
+def export_diagrams(out_dir: Path, activity=DIAGRAM_ACTIVITY) -> list[Path]:
+    """Writes each diagram of ``activity`` as ``NAME.dot`` (and ``NAME.svg`` when Graphviz's
+    ``dot`` is installed) into ``out_dir``; returns the files written. The .dot text is
     ``scene.commands.stable_graphviz`` of the diagram (one level deep), so it changes only
     when the diagram does."""
     from gaze_autonomy.scene.commands import stable_graphviz
 
+    builders = diagram_builders(activity)
     out_dir = check_output_dir(Path(out_dir), "--out")
-    builders = diagram_builders()
     written = []
     dot_exe = shutil.which("dot")
-    for name in names or builders:
+    for name in builders:
         dot_text = stable_graphviz(builders[name]().GetGraphvizString(max_depth=1))
         path = out_dir / f"{name}.dot"
         write_text_atomic(path, dot_text)
@@ -158,7 +161,7 @@ def export_diagrams(out_dir: Path, names=None) -> list[Path]:
 
 
 def _cmd_diagram(args) -> int:
-    for path in export_diagrams(Path(args.out)):
+    for path in export_diagrams(Path(args.out), args.scenario):
         print(path)
     if not shutil.which("dot"):
         print("graphviz 'dot' not found: wrote .dot only", file=sys.stderr)
@@ -210,4 +213,6 @@ def register(subparsers) -> None:
         "diagram", help="export every assembled diagram (station, execute, closed loop) as "
                         "Graphviz .dot/.svg")
     p.add_argument("--out", default="diagrams", help="output folder (diagrams/)")
+    p.add_argument("--scenario", default=DIAGRAM_ACTIVITY,
+                   help=f"activity to build them for ({DIAGRAM_ACTIVITY}, as committed)")
     p.set_defaults(func=_cmd_diagram)
