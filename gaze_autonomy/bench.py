@@ -20,6 +20,7 @@ BENCH_MODULES = (
     "gaze_autonomy.recognition.bench",  # pipeline/recogniser_step_us, train_windows_per_s, loso
     "gaze_autonomy.autonomy.bench_safety",  # safety_step_us_p50/_p99, _cold_, sim_slowdown
     "gaze_autonomy.autonomy.bench",  # executor_plan_ms_p50/_p99, ik_success_rate
+    "gaze_autonomy.loop.bench",  # loop_realtime_factor, loop_intent_realtime_factor
 )
 
 

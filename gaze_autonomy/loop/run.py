@@ -70,6 +70,10 @@ class LoopOutcome:
     # (t_s, text) whenever the shown status (mode, primitive) changed: the recording's caption.
     status: list = field(default_factory=list)
 
+    def __iter__(self):
+        """``run, samples = run_loop(...)``, as the battery unpacks it."""
+        return iter((self.run, self.samples))
+
     @property
     def realtime_factor(self) -> float:
         return self.sim_time_s / self.run.wall_time_s if self.run.wall_time_s > 0 else math.nan
