@@ -26,3 +26,15 @@ def test_predict_uses_the_bundled_model_by_default(tiny_corpus, tmp_path):
     # trained on: this checks that predict runs that model, not how well it generalises.
     assert np.mean(pred.verb[scored] == trial.label[scored] // 4) > 0.4
     assert np.mean(pred.target[scored] == trial.label[scored] % 4) > 0.4
+
+
+def test_the_loop_model_reads_the_dominant_hand_alone_on_every_activity():
+    """The closed loop's model sees what the loop gives it: the gripper as the only hand."""
+    from gaze_autonomy.recognition.predict import default_loop_model_dir
+
+    trained = load_run(default_loop_model_dir(),
+                       expect_features=FeatureConfig(hands="dominant"),
+                       expect_activities=activity_names())
+    assert trained.feature_config.hands == "dominant"
+    assert trained.history["loss"][-1] < trained.history["loss"][0]
+    assert "--hands dominant" in (default_loop_model_dir() / "card.json").read_text()

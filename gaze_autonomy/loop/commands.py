@@ -199,7 +199,9 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0, help="operator seed family (0)")
     p.add_argument("--trigger", choices=TRIGGERS, default="recogniser",
                    help="what drives the executor (recogniser)")
-    p.add_argument("--model", metavar="RUN", help="recogniser run folder (the bundled model)")
+    p.add_argument("--model", metavar="RUN",
+                   help="recogniser run folder (default: models/recogniser_loop, trained "
+                        "with the dominant hand alone)")
     p.add_argument("--threshold", type=_probability,
                    help="the executor's trigger threshold (executor.yaml's)")
     p.add_argument("--max-time", type=_positive_seconds, default=None,

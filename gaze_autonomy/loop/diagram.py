@@ -111,11 +111,11 @@ def _recogniser_trigger(builder, parts: LoopParts) -> TriggerPorts:
 
 def _add_recogniser(builder, parts: LoopParts) -> RecogniserToExecutor:
     """Features + recogniser + the adapter to the executor's slots (returns the adapter)."""
-    from gaze_autonomy.recognition.predict import default_model_dir
+    from gaze_autonomy.recognition.predict import default_loop_model_dir
     from gaze_autonomy.recognition.systems import ActionPrimitiveRecogniser
     from gaze_autonomy.recognition.training import load_run
 
-    parts.model_dir = Path(parts.model_dir) if parts.model_dir else default_model_dir()
+    parts.model_dir = Path(parts.model_dir) if parts.model_dir else default_loop_model_dir()
     trained = load_run(parts.model_dir)
     extractor = builder.AddNamedSystem("features", FeatureExtractor(
         parts.activity.objects, parts.sensor_columns, trained.feature_config))
@@ -175,8 +175,8 @@ def build_loop_diagram(activity, trigger: str = "recogniser", seed: int = 0,
 
     The operator is ``SimulatedOperator.for_station(..., seed, operator_index, run)``: a person
     from the operator seed family, never a corpus subject. ``model_dir``: the recogniser run
-    folder (default: the bundled ``models/recogniser``). ``meshcat``: the station's
-    visualizer and the loop's overlays (``overlays=False`` leaves those out).
+    folder (default: ``models/recogniser_loop``, the dominant hand alone). ``meshcat``: the
+    station's visualizer and the loop's overlays (``overlays=False`` leaves those out).
     ``watch_recogniser``: with another trigger, run the recogniser too (not driving anything:
     its outputs can be logged beside the trigger's).
     """

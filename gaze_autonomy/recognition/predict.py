@@ -24,6 +24,8 @@ from gaze_autonomy.recognition.inference import MODE_FILTER_STEPS, marginals, mo
 from gaze_autonomy.recognition.training import TrainedRecogniser, load_run
 
 DEFAULT_MODEL_NAME = "recogniser"
+# The closed loop's: trained with the dominant hand's objects alone (models/recogniser_loop).
+LOOP_MODEL_NAME = "recogniser_loop"
 
 
 def default_model_dir() -> Path:
@@ -31,6 +33,13 @@ def default_model_dir() -> Path:
     from gaze_autonomy.packages import models_dir
 
     return models_dir() / DEFAULT_MODEL_NAME
+
+
+def default_loop_model_dir() -> Path:
+    """The closed loop's recogniser: ``models/recogniser_loop`` (FeatureConfig hands='dominant')."""
+    from gaze_autonomy.packages import models_dir
+
+    return models_dir() / LOOP_MODEL_NAME
 
 
 @dataclass

@@ -1,0 +1,110 @@
+"""Which recogniser serves the closed loop? (issue 9, "Hand objects in the loop")
+
+In the loop the robot's gripper is the operator's only acting hand: it fills the dominant
+hand's object slot, the other hand's stays empty. A model trained on the corpus (both hands
+acting) meets an input it never saw whenever the other hand would have held something. The
+candidates, each trained on the same eight subjects with the same settings:
+
+- ``both``: the paper's features (HO, GO, GOA, GOAS), both hands (the bundled model's recipe);
+- ``dominant``: the same features, trained with the non-dominant hand's slot blanked
+  (``train --hands dominant``);
+- ``noho``: no hand objects at all (GO, GOA, GOAS).
+
+Each is tested on two held-out subjects (s03 right-handed, s10 left-handed), every activity,
+with the loop's input (the non-dominant hand's slot empty) and, for reference, with both
+hands. Scores: per-step weighted F1 of the mode-filtered verb and target (the paper's), and
+the trigger view the executor sees: of the steps where the top pair's probability is at
+least the executor's threshold (0.6), the share whose pair is right (precision) and the
+share of labelled steps that reach it (coverage).
+
+    python docs/studies/loop_model/study.py --data CORPUS --models DIR --out docs/studies/loop_model/results.json
+
+``DIR`` holds cmp_both, cmp_dominant, cmp_noho (trained by the commands in README.md).
+"""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from gaze_autonomy.activity_objects import activity_names
+from gaze_autonomy.evaluation.metrics import class_scores
+from gaze_autonomy.features.config import FeatureConfig
+from gaze_autonomy.features.dataset import load_trials
+from gaze_autonomy.io_atomic import write_text_atomic
+from gaze_autonomy.recognition.predict import predict_trial
+from gaze_autonomy.recognition.training import load_run
+
+TEST_SUBJECTS = ["s03", "s10"]
+THRESHOLD = 0.6  # autonomy/config/executor.yaml
+
+
+def score(trained, trials) -> dict:
+    k = trained.feature_config.n_target_slots + 1
+    truth, verb, target, top_p, top_pair = [], [], [], [], []
+    for t in trials:
+        pred = predict_trial(trained, t)
+        truth.append(t.label)
+        verb.append(pred.verb)
+        target.append(pred.target)
+        p = np.nan_to_num(pred.pair_probs, nan=0.0)
+        top_p.append(p.max(axis=1))
+        top_pair.append(np.where(np.isfinite(pred.pair_probs).all(axis=1), p.argmax(axis=1), -1))
+    y, v, g = np.concatenate(truth), np.concatenate(verb), np.concatenate(target)
+    p, pair = np.concatenate(top_p), np.concatenate(top_pair)
+    scored = y >= 0
+    fires = scored & (p >= THRESHOLD)
+    return {
+        "steps": int(scored.sum()),
+        "verb_f1": round(class_scores(y[scored] // k, v[scored], 4).weighted_f1, 4),
+        "target_f1": round(class_scores(y[scored] % k, g[scored], k).weighted_f1, 4),
+        "trigger_precision": round(float(np.mean(pair[fires] == y[fires])), 4),
+        "trigger_coverage": round(float(fires.sum() / scored.sum()), 4),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, required=True)
+    ap.add_argument("--models", type=Path, required=True)
+    ap.add_argument("--cache", type=Path)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    results = {"test_subjects": TEST_SUBJECTS, "threshold": THRESHOLD, "models": {}}
+    if args.out.is_file():  # a rerun scores only the models not scored yet
+        results = json.loads(args.out.read_text())
+    for name in ("both", "dominant", "noho"):
+        run = args.models / f"cmp_{name}"
+        if name in results["models"] or not (run / "card.json").is_file():
+            continue
+        trained = load_run(run)
+        entry = {"card_command": json.loads((run / "card.json").read_text())["command"]}
+        for hands in ("dominant", "both"):
+            config = FeatureConfig(features=trained.feature_config.features, hands=hands)
+            trained_in = trained
+            if trained.feature_config.hands != hands:  # same network, other input
+                trained_in = _with_input(trained, config)
+            per_subject = {}
+            for s in TEST_SUBJECTS:
+                trials = load_trials(args.data, activity_names(), config, subjects=[s],
+                                     cache_dir=args.cache)
+                per_subject[s] = score(trained_in, trials)
+            trials = load_trials(args.data, activity_names(), config, subjects=TEST_SUBJECTS,
+                                 cache_dir=args.cache)
+            entry[f"input_{hands}"] = {"all": score(trained_in, trials), **per_subject}
+            print(name, hands, entry[f"input_{hands}"]["all"], flush=True)
+        results["models"][name] = entry
+        write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
+    write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
+
+
+def _with_input(trained, config):
+    """``trained`` reading windows built with ``config`` (only ``hands`` differs)."""
+    import dataclasses
+
+    return dataclasses.replace(trained, feature_config=config)
+
+
+if __name__ == "__main__":
+    main()
