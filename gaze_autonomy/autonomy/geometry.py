@@ -77,6 +77,27 @@ def hull_vertices(name: str) -> np.ndarray:
     return np.asarray(object_mesh(name).convex_hull.vertices, dtype=float)
 
 
+def hull_2d(points_xy) -> np.ndarray:
+    """Vertices (K, 2) of the convex hull of planar points (N, 2): an outline seen from above."""
+    from scipy.spatial import ConvexHull
+
+    points_xy = np.asarray(points_xy, dtype=float)
+    return points_xy[ConvexHull(points_xy).vertices]
+
+
+def polygon_distances(points_xy, polygon_xy) -> np.ndarray:
+    """Distances (N,) from points (N, 2) to a convex polygon (K, 2, counter-clockwise, as
+    ``hull_2d`` gives it); 0 inside."""
+    p = np.asarray(points_xy, dtype=float)[:, None]  # (N, 1, 2)
+    a = np.asarray(polygon_xy, dtype=float)[None]  # (1, K, 2)
+    e = np.roll(a, -1, axis=1) - a
+    w = p - a
+    t = np.clip(np.sum(w * e, axis=2) / np.sum(e * e, axis=2), 0.0, 1.0)
+    d = np.min(np.linalg.norm(w - t[..., None] * e, axis=2), axis=1)
+    inside = np.all(e[..., 0] * w[..., 1] - e[..., 1] * w[..., 0] >= 0.0, axis=1)
+    return np.where(inside, 0.0, d)
+
+
 def lowest_z(name: str, X_WO: np.ndarray) -> float:
     return float(np.min(hull_vertices(name) @ X_WO[:3, :3].T[:, 2] + X_WO[2, 3]))
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import SnoptSolver, Solve, SolverOptions
 
 GRIPPER = "gripper"
@@ -21,6 +22,16 @@ DEFAULT_ANGLE_TOL_RAD = float(np.deg2rad(2.0))
 # SNOPT stops here: an infeasible goal (a pose out of reach) otherwise runs for seconds before
 # giving up; a feasible one converges in a few tens of major iterations from a nearby seed.
 MAJOR_ITERATIONS_LIMIT = 150
+# Damped least squares before SNOPT: iterations, damping (rad² per weighted error²), the
+# longest joint step of one iteration, the weight of a metre against a radian, and the error
+# at which it stops (weighted: 0.01 mm, 0.1 mrad).
+DLS_ITERATIONS = 25
+DLS_DAMPING = 1e-6
+DLS_MAX_STEP_RAD = 0.3
+DLS_POSITION_WEIGHT = 10.0
+DLS_DONE = 1e-4
+# SNOPT pushes arm links this much beyond a goal's arm-link distance when it must push them.
+ARM_LINK_SOLVE_MARGIN_M = 0.002
 
 
 def _solver_options() -> SolverOptions:
@@ -68,6 +79,8 @@ class IkGoal:
     orientations: tuple = ()
     axes: tuple = ()
     min_distance_m: float = 0.005
+    # The arm's links (not the gripper, not the held object) keep this from everything.
+    arm_link_min_distance_m: float = 0.0
     ignore_pairs: tuple = ()
     # Weight of the cost that keeps the solution near the seed (regularises the posture).
     seed_weight: float = 1e-2
@@ -108,7 +121,7 @@ def _measure(scene, goal: IkGoal) -> dict:
     return excess
 
 
-def solve_ik(scene, goal: IkGoal, seeds_q) -> IkResult:
+def solve_ik(scene, goal: IkGoal, seeds_q, snopt: bool = True) -> IkResult:
     """Arm angles meeting ``goal`` in ``scene`` (posed by ``set_snapshot``), or the reason why not.
 
     Every non-arm position stays where the scene's context has it. Seeds (N, 7) are tried in
@@ -127,29 +140,58 @@ def solve_ik(scene, goal: IkGoal, seeds_q) -> IkResult:
     try:
         with scene.ignoring(goal.ignore_pairs):
             for attempt, seed in enumerate(seeds, start=1):
-                # Without the clearance constraint first (several times cheaper): most goals
-                # are clear as solved; only those that are not are solved again with it.
-                q_try = _solve_constrained(scene, goal, q_all, arm, seed, with_clearance=False)
+                q_try = _solve_dls(scene, goal, q_all, arm, seed, lower, upper)
+                if q_try is None and not snopt:
+                    if best is None:
+                        best = (np.inf, IkResult(seed, False, attempt, np.nan,
+                                                 f"goal '{goal.name}': damped least squares "
+                                                 "did not converge"))
+                    continue
+                if q_try is None:
+                    # Without the clearance constraint first (several times cheaper): most
+                    # goals are clear as solved; only those that are not are solved again.
+                    q_try = _solve_constrained(scene, goal, q_all, arm, seed, 0.0)
+                # Whole turns of a joint that can turn more than once are the same pose:
+                # keep the one nearest the first seed (the previous waypoint), or a straight
+                # line's next step may be a full turn of the wrist.
+                q_try[arm] = nearest_turn(q_try[arm], seeds[0], lower, upper)
                 plant.SetPositions(ctx, q_try)
-                clearance = scene.clearance_m()
-                if goal.min_distance_m > 0 and clearance < goal.min_distance_m:
-                    q_try = _solve_constrained(scene, goal, q_all, arm, q_try[arm], True)
+                clearance, arm_clearance = scene.clearances_m()
+                if snopt and goal.min_distance_m > 0 and clearance < goal.min_distance_m:
+                    with scene.drake_filtered():
+                        q_try = _solve_constrained(scene, goal, q_all, arm, q_try[arm],
+                                                   goal.min_distance_m)
                     plant.SetPositions(ctx, q_try)
-                    clearance = scene.clearance_m()
+                    clearance, arm_clearance = scene.clearances_m()
+                if snopt and arm_clearance < goal.arm_link_min_distance_m:
+                    # The arm's links alone pushed away (the hand may have to be closer), a
+                    # little farther than needed: the path between the goals keeps it too.
+                    with scene.drake_filtered(arm_links_only=True):
+                        q_try = _solve_constrained(
+                            scene, goal, q_all, arm, q_try[arm],
+                            goal.arm_link_min_distance_m + ARM_LINK_SOLVE_MARGIN_M)
+                    plant.SetPositions(ctx, q_try)
+                    clearance, arm_clearance = scene.clearances_m()
                 excess = _measure(scene, goal)
                 worst_name, worst = max(excess.items(), key=lambda kv: kv[1], default=("", -1.0))
                 q_arm = q_try[arm]
                 in_limits = bool(np.all((q_arm >= lower - 1e-6) & (q_arm <= upper + 1e-6)))
-                if worst <= 1e-6 and clearance >= goal.min_distance_m - 1e-4 and in_limits:
+                arm_clear = arm_clearance >= goal.arm_link_min_distance_m - 1e-4
+                if (worst <= 1e-6 and clearance >= goal.min_distance_m - 1e-4 and in_limits
+                        and arm_clear):
                     return IkResult(q_try[arm], True, attempt, clearance, errors=excess)
                 if not in_limits:
                     reason = "a joint limit is exceeded"
                 elif worst > 1e-6:
                     reason = f"{worst_name} misses its tolerance by {worst * 1e3:.1f} mm/mrad"
+                elif not arm_clear:
+                    reason = (f"an arm link is {arm_clearance * 1e3:.1f} mm from something < "
+                              f"{goal.arm_link_min_distance_m * 1e3:.1f} mm")
                 else:
                     reason = (f"clearance {clearance * 1e3:.1f} mm < "
                               f"{goal.min_distance_m * 1e3:.1f} mm")
-                score = max(worst, goal.min_distance_m - clearance)
+                score = max(worst, goal.min_distance_m - clearance,
+                            goal.arm_link_min_distance_m - arm_clearance)
                 if best is None or score < best[0]:
                     best = (score, IkResult(q_try[arm], False, attempt, clearance,
                                             f"goal '{goal.name}': {reason}", excess))
@@ -160,7 +202,91 @@ def solve_ik(scene, goal: IkGoal, seeds_q) -> IkResult:
                     result.reason + f" (best of {len(seeds)} seeds)", result.errors)
 
 
-def _solve_constrained(scene, goal: IkGoal, q_all, arm, seed, with_clearance) -> np.ndarray:
+def nearest_turn(q, reference, lower, upper) -> np.ndarray:
+    """``q`` with each joint moved by whole turns (2π, within [lower, upper]) as near as it
+    can get to ``reference``: the same pose of the arm."""
+    q = np.asarray(q, dtype=float).copy()
+    turns = np.round((np.asarray(reference, dtype=float) - q) / (2 * np.pi))
+    shifted = q + 2 * np.pi * turns
+    ok = (shifted >= lower) & (shifted <= upper)
+    q[ok] = shifted[ok]
+    return q
+
+
+def _pose_errors(scene, goal: IkGoal, arm_cols):
+    """Stacked, weighted pose errors (world frame: position, rotation vector, axis turn) of
+    the goal at the scene's current positions, and their Jacobian in the arm's angles.
+
+    Positions are weighted ``DLS_POSITION_WEIGHT`` per metre against radians; the errors are
+    toward each goal's nominal point, rotation and direction (its tolerance's centre)."""
+    plant, ctx = scene.plant, scene.plant_context
+    W = plant.world_frame()
+    errors, rows = [], []
+    for p in goal.points:
+        frame = _frame(scene, p.frame)
+        p_FQ = np.asarray(p.p_FQ, dtype=float)
+        p_WQ = frame.CalcPoseInWorld(ctx).multiply(p_FQ)
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kQDot, frame, p_FQ,
+                                                    W, W)
+        errors.append(DLS_POSITION_WEIGHT * (np.asarray(p.p_WQ, dtype=float) - p_WQ))
+        rows.append(DLS_POSITION_WEIGHT * J[:, arm_cols])
+    for o in goal.orientations:
+        frame = _frame(scene, o.frame)
+        R_WF = frame.CalcPoseInWorld(ctx).rotation()
+        aa = (RotationMatrix(o.R_WF) @ R_WF.inverse()).ToAngleAxis()
+        errors.append(aa.angle() * aa.axis())
+        rows.append(_angular_jacobian(plant, ctx, frame)[:, arm_cols])
+    for a in goal.axes:
+        frame = _frame(scene, a.frame)
+        u = frame.CalcPoseInWorld(ctx).rotation().matrix() @ np.asarray(a.a_F, dtype=float)
+        u /= np.linalg.norm(u)
+        b = np.asarray(a.b_W, dtype=float) / np.linalg.norm(a.b_W)
+        c = np.cross(u, b)
+        angle = np.arctan2(np.linalg.norm(c), u @ b)
+        w = c / np.linalg.norm(c) * angle if np.linalg.norm(c) > 1e-12 else np.zeros(3)
+        # A turn about u itself does not change the axis: drop that row's direction.
+        P = np.eye(3) - np.outer(u, u)
+        errors.append(P @ w)
+        rows.append(P @ _angular_jacobian(plant, ctx, frame)[:, arm_cols])
+    return np.concatenate(errors), np.vstack(rows)
+
+
+def _angular_jacobian(plant, ctx, frame):
+    W = plant.world_frame()
+    return plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kQDot, frame, np.zeros(3),
+                                             W, W)[:3]
+
+
+def _solve_dls(scene, goal: IkGoal, q_all, arm, seed, lower, upper):
+    """Damped least-squares steps (minimum-norm, so the arm stays near the seed) from
+    ``seed`` toward the goal's nominal pose, within the joint limits; the full positions, or
+    None when they do not meet every tolerance and limit after ``DLS_ITERATIONS``."""
+    plant, ctx = scene.plant, scene.plant_context
+    arm_cols = np.flatnonzero(arm)
+    q = q_all.copy()
+    q_arm = np.clip(np.asarray(seed, dtype=float), lower, upper)
+    for _ in range(DLS_ITERATIONS):
+        q[arm] = q_arm
+        plant.SetPositions(ctx, q)
+        e, J = _pose_errors(scene, goal, arm_cols)
+        if np.max(np.abs(e)) < DLS_DONE:
+            break
+        step = J.T @ np.linalg.solve(J @ J.T + DLS_DAMPING * np.eye(len(e)), e)
+        longest = np.max(np.abs(step))
+        if longest > DLS_MAX_STEP_RAD:
+            step *= DLS_MAX_STEP_RAD / longest
+        q_arm = np.clip(q_arm + step, lower, upper)
+    q[arm] = q_arm
+    plant.SetPositions(ctx, q)
+    excess = _measure(scene, goal)
+    if max(excess.values(), default=-1.0) > 1e-6:
+        return None
+    return q
+
+
+def _solve_constrained(scene, goal: IkGoal, q_all, arm, seed, min_distance_m) -> np.ndarray:
+    """SNOPT on the goal's constraints from ``seed``; ``min_distance_m`` > 0: with a minimum
+    distance between every pair the scene's SceneGraph filters leave in."""
     plant, ctx = scene.plant, scene.plant_context
     ik = InverseKinematics(plant, ctx, with_joint_limits=True)
     q = ik.q()
@@ -184,8 +310,8 @@ def _solve_constrained(scene, goal: IkGoal, q_all, arm, seed, with_clearance) ->
             W, np.asarray(a.b_W, dtype=float), frame, np.asarray(a.a_F, dtype=float),
             0.0, a.tol_rad,
         )
-    if with_clearance:
-        ik.AddMinimumDistanceLowerBoundConstraint(goal.min_distance_m, 0.02)
+    if min_distance_m > 0:
+        ik.AddMinimumDistanceLowerBoundConstraint(min_distance_m, 0.02)
     prog.AddQuadraticErrorCost(goal.seed_weight * np.eye(7), seed, q[arm])
     guess = q_all.copy()
     guess[arm] = seed

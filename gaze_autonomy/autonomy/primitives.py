@@ -69,14 +69,26 @@ CARRY_MARGIN_M = 0.05        # carried object's lowest point above the tallest o
 TRANSIT_CLEARANCE_M = 0.008  # IK clearance of transit goals
 CONTACT_CLEARANCE_M = 0.0005  # IK clearance of goals next to what they touch
 PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is refused
+# Collision checks along a path: wherever a joint has moved this far since the last check
+# (at the planner's fastest joint, 0.44 rad/s, every 34 ms; the tool moves <= ~12 mm), from
+# samples this far apart in time.
+PATH_CHECK_STEP_RAD = 0.015
+PATH_SAMPLE_S = 0.02
 # Arm links (not the hand) keep this from everything along a path: the safety monitor's 1 mm
 # and a margin for the tracking error between the planned and the measured arm.
 ARM_LINK_CLEARANCE_M = 0.003
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
+SET_DOWN_GOAL_CLEARANCE_M = 0.001  # IK clearance of the set-down pose (the held object may touch the table)
 # How far from upright a set-down object may be released (it settles onto its feet).
 SET_DOWN_TILT_RAD = np.deg2rad(4.0)
 SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
-SET_DOWN_CANDIDATES = 8      # (spot, yaw) candidates tried, nearest the gaze point first
+# Distinct free spots tried (each with every quarter turn of the object that fits there),
+# nearest the gaze point first, 4 cm apart: 24 cover the table within ~12 cm of the gaze
+# point (the arm may reach an object's upright pose only on one side of it: a cap held from
+# behind, low over the table, puts the wrist into whatever stands behind it). All are looked
+# at quickly (damped least squares); the nearest SET_DOWN_SNOPT_CANDIDATES again with SNOPT.
+SET_DOWN_SPOTS = 24
+SET_DOWN_SNOPT_CANDIDATES = 8
 SPOT_SPREAD_M = 0.04
 TABLE_EDGE_MARGIN_M = 0.03
 SPOON_DEPTH_BELOW_RIM_M = 0.04
@@ -210,12 +222,16 @@ class PrimitivePlanner:
         self.table_center = np.asarray(world.scenario.table.xyz[:2], dtype=float)
         self._rng_seed = seed
         self._attempts = self._goals = self._solved = 0
+        # Clearances IK measured at its solutions, by (scene, q, pairs ignored): a path
+        # through them need not ask SceneGraph again (kept for one plan).
+        self._clearances: dict = {}
 
     # --- public -------------------------------------------------------------------------------
     def plan(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
         """A ``Plan`` for ``request`` from ``snapshot``, or a ``Refusal`` with its reason."""
         start = time.perf_counter()
         self._attempts = self._goals = self._solved = 0
+        self._clearances = {}
         try:
             self._check_request(snapshot, request)
             # A lid resting on the held container rides along with it (in the simulation by
@@ -268,8 +284,11 @@ class PrimitivePlanner:
         rng = np.random.default_rng(self._rng_seed)
         return np.vstack([q_prev, q_start, self.q_home, q_prev + rng.uniform(-0.5, 0.5, 7)])
 
-    def _ik(self, scene, goal: IkGoal, q_prev, q_start, raise_on_fail=True):
-        result = solve_ik(scene, goal, self._seeds(q_prev, q_start))
+    def _ik(self, scene, goal: IkGoal, q_prev, q_start, raise_on_fail=True, snopt=True):
+        result = solve_ik(scene, goal, self._seeds(q_prev, q_start), snopt=snopt)
+        if result.success:
+            self._clearances[self._clearance_key(scene, result.q, goal.ignore_pairs)] = \
+                result.clearance_m
         self._attempts += result.attempts
         self._goals += 1
         self._solved += int(result.success)
@@ -287,7 +306,8 @@ class PrimitivePlanner:
     def _pose_goals(self, name, frame, poses, min_distance_m, ignore=(), tol_m=0.002,
                     tol_rad=DEFAULT_ANGLE_TOL_RAD):
         return [pose_goal(f"{name} {k}", frame, Xp, tol_m=tol_m, tol_rad=tol_rad,
-                          min_distance_m=min_distance_m, ignore_pairs=tuple(ignore))
+                          min_distance_m=min_distance_m, ignore_pairs=tuple(ignore),
+                          arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
                 for k, Xp in enumerate(poses)]
 
     def _via_velocities(self, start_q, qs, limits: JointLimits, speed_fraction: float):
@@ -319,20 +339,30 @@ class PrimitivePlanner:
             raise _Refuse(f"{label}: the path passes {-clearance * 1e3:.1f} mm into something")
         return trajectory, clearance
 
-    def _path_clearance(self, scene, trajectory, waypoints, ignore=(), dt_s=0.05):
+    def _path_clearance(self, scene, trajectory, waypoints, ignore=()):
         """The path's clearance: signed distance at its waypoints, and minus the deepest
-        penetration found every ``dt_s`` along it (a penetration query is several times
-        cheaper than a distance query)."""
-        _, q, _, _ = trajectory.sample(dt_s)
+        penetration found along it; arm links closer than ``ARM_LINK_CLEARANCE_M`` to anything
+        refuse it. One distance query per check point (``path_check_points``)."""
+        q = path_check_points(trajectory)
         with scene.ignoring(ignore):
-            depth = max(scene.penetration_m(qk) for qk in q)
+            found = np.array([scene.clearances_m(qk, ARM_LINK_CLEARANCE_M) for qk in q])
+            depth = -float(np.min(found[:, 0]))
             if depth > 0.0:
                 return -depth
-            arm = min(scene.arm_link_clearance_m(qk) for qk in q)
+            arm = float(np.min(found[:, 1]))
             if arm < ARM_LINK_CLEARANCE_M:
                 raise _Refuse(f"an arm link passes {arm * 1e3:.1f} mm from something (the "
                               f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
-            return min(scene.clearance_m(qk) for qk in waypoints)
+            return min(self._waypoint_clearance(scene, qk, ignore) for qk in waypoints)
+
+    def _clearance_key(self, scene, q, ignore):
+        return id(scene), np.asarray(q, dtype=float).tobytes(), tuple(ignore)
+
+    def _waypoint_clearance(self, scene, q, ignore):
+        """The clearance at a waypoint (IK's measurement when it solved it, with the same
+        pairs ignored; else a query)."""
+        known = self._clearances.get(self._clearance_key(scene, q, ignore))
+        return known if known is not None else scene.clearance_m(q)
 
     def _carry_z_offset(self, snapshot: WorldSnapshot, held: str, R_WO, p_from, p_to) -> float:
         """Height the held object's origin must have to clear the objects near its way from
@@ -350,10 +380,12 @@ class PrimitivePlanner:
         return max(tops) + CARRY_MARGIN_M - geo.lowest_z(held, geo.X(R_WO))
 
     def _carry(self, scene, snapshot, start: JointState, X_WO_goal, ignore_start=(),
-               ignore_goal=(), goal_clearance=TRANSIT_CLEARANCE_M, goal_tol_rad=GOAL_TOL_RAD):
+               ignore_goal=(), goal_clearance=TRANSIT_CLEARANCE_M, goal_tol_rad=GOAL_TOL_RAD,
+               q_goal=None):
         """Lift the held object, transit above the goal, descend onto it: stages and clearance.
 
-        Straight lines throughout (IK every 2-5 cm, each seeded by the last one).
+        Straight lines throughout (IK every 2-5 cm, each seeded by the last one). ``q_goal``:
+        the goal's IK solution when the caller has it already.
         """
         held = snapshot.held
         X_WO = scene.X_WO(held, snapshot.q)
@@ -374,7 +406,8 @@ class PrimitivePlanner:
         # The goal itself first: an unreachable goal is refused before the way is planned.
         final = self._pose_goals("goal", held, [X_WO_goal], goal_clearance, ignore_goal,
                                  tol_m=0.001, tol_rad=goal_tol_rad)
-        q_goal = self._ik(scene, final[0], start.q, start.q).q
+        if q_goal is None:
+            q_goal = self._ik(scene, final[0], start.q, start.q).q
         q_lift = self._ik_chain(scene, self._pose_goals("lift", held, lift, CONTACT_CLEARANCE_M,
                                                         ignore_start), start.q)
         q_transit = self._ik_chain(scene, self._pose_goals(
@@ -421,7 +454,8 @@ class PrimitivePlanner:
                 # The pre-grasp itself first: an unreachable one is refused at once.
                 self._ik(scene, pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
                                           min_distance_m=TRANSIT_CLEARANCE_M,
-                                          tol_rad=PRE_GRASP_TOL_RAD),
+                                          tol_rad=PRE_GRASP_TOL_RAD,
+                                          arm_link_min_distance_m=ARM_LINK_CLEARANCE_M),
                          snapshot.q, snapshot.q)
                 transit, c1 = self._reach_transit(scene, start, X_pre, frame)
                 q_pre = transit.final.q
@@ -430,7 +464,8 @@ class PrimitivePlanner:
                     f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
                     tol_rad=PRE_GRASP_TOL_RAD) + [
                     pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
-                              tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M)],
+                              tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M,
+                              arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)],
                     q_pre)
                 approach_traj, c2 = self._trajectory(scene, transit.final, approach,
                                                      smooth=True, label="approach")
@@ -486,11 +521,18 @@ class PrimitivePlanner:
         for X_goal in self._move_goal_candidates(goal_kind, snapshot, held, target, X_WT,
                                                  X_WO_now):
             try:
-                stages, clearance, _ = self._carry(
+                stages, clearance, end = self._carry(
                     scene, snapshot, start, X_goal, ignore_start, ignore_goal,
                     goal_tol_rad=AIM_TOL_RAD if goal_kind == "aim_at" else GOAL_TOL_RAD)
             except _Refuse as e:
                 reasons.append(str(e))
+                continue
+            # A spout over a mouth is for pouring: a goal from which the arm cannot tilt the
+            # held object through the pour (a joint at its limit) is no goal.
+            if goal_kind == "spout_over" and not self._pour_reachable(scene, held, X_goal,
+                                                                      end.q):
+                reasons.append(f"the pour's tilt cannot be reached from the goal at yaw "
+                               f"{np.rad2deg(geo.yaw_rad(X_goal)):.0f} deg")
                 continue
             post = PostCondition("held_at", held, target, {"X_WO": X_goal})
             return Plan(request, "", held, stages, post, 0, clearance)
@@ -595,24 +637,42 @@ class PrimitivePlanner:
         if not spots:
             raise _Refuse("set_down: no free spot on the table near the gaze point "
                           f"{np.round(gaze, 3).tolist()}")
-        for spot, yaw in spots:
-            X_goal = geo.X(geo.Rz(yaw), (spot[0], spot[1], self.table_z + SET_DOWN_LIFT_M))
-            try:
-                stages, clearance, end = self._carry(
-                    scene, snapshot, start, X_goal, self._resting_pairs(snapshot, held),
-                    ((held, TABLE),), goal_clearance=0.001, goal_tol_rad=SET_DOWN_TILT_RAD)
-                retreat = self._retreat(scene, end, snapshot)
-            except _Refuse as e:
-                reasons.append(str(e))
-                continue
-            stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
-                                timeout_s=RELEASE_TIMEOUT_S))
-            stages.append(Stage("retreat", "motion", retreat, GRIPPER_STROKE_M))
-            post = PostCondition("placed", held, TABLE,
-                                 {"spot_W": spot, "table_z": self.table_z})
-            return Plan(request, "", held, stages, post, 0, clearance)
-        raise _Refuse("set_down: no free spot near the gaze point could be reached: " +
-                      "; ".join(reasons[:2]))
+        # The goal poses first, quickly (damped least squares from each seed, no SNOPT): the
+        # nearest spot whose goal is easy to reach and whose way there can be planned; only
+        # when none is, the rest again with SNOPT.
+        planned = set()
+        for quick in (True, False):
+            for k, (spot, yaw) in enumerate(spots):
+                if k in planned or (not quick and k >= SET_DOWN_SNOPT_CANDIDATES):
+                    continue
+                X_goal = geo.X(geo.Rz(yaw), (spot[0], spot[1], self.table_z + SET_DOWN_LIFT_M))
+                goal = self._pose_goals("goal", held, [X_goal], SET_DOWN_GOAL_CLEARANCE_M,
+                                        ((held, TABLE),), tol_m=0.001,
+                                        tol_rad=SET_DOWN_TILT_RAD)[0]
+                reached = self._ik(scene, goal, start.q, start.q, raise_on_fail=False,
+                                   snopt=not quick)
+                if not reached.success:
+                    if not quick:
+                        reasons.append(f"spot {np.round(spot, 3).tolist()}: {reached.reason}")
+                    continue
+                planned.add(k)
+                try:
+                    stages, clearance, end = self._carry(
+                        scene, snapshot, start, X_goal, self._resting_pairs(snapshot, held),
+                        ((held, TABLE),), goal_clearance=SET_DOWN_GOAL_CLEARANCE_M,
+                        goal_tol_rad=SET_DOWN_TILT_RAD, q_goal=reached.q)
+                    retreat = self._retreat(scene, end, snapshot)
+                except _Refuse as e:
+                    reasons.append(f"spot {np.round(spot, 3).tolist()}: {e}")
+                    continue
+                stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
+                                    timeout_s=RELEASE_TIMEOUT_S))
+                stages.append(Stage("retreat", "motion", retreat, GRIPPER_STROKE_M))
+                post = PostCondition("placed", held, TABLE,
+                                     {"spot_W": spot, "table_z": self.table_z})
+                return Plan(request, "", held, stages, post, 0, clearance)
+        raise _Refuse(f"set_down: none of the {len(spots)} free (spot, turn) candidates near "
+                      "the gaze point could be reached: " + "; ".join(reasons[:3]))
 
     def _on_table(self, p_xy, margin):
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - margin
@@ -626,28 +686,42 @@ class PrimitivePlanner:
         held object's footprint there lies on the table (with a margin) and keeps
         ``SPOT_MARGIN_M`` from every other standing object's footprint.
         """
-        hull = geo.hull_vertices(held)[:, :2]
-        others = [(geo.hull_vertices(n) @ X[:3, :3].T + X[:3, 3])[:, :2]
+        hull = geo.hull_2d(geo.hull_vertices(held)[:, :2])
+        others = [geo.hull_2d((geo.hull_vertices(n) @ X[:3, :3].T + X[:3, 3])[:, :2])
                   for n, X in snapshot.object_poses_W.items() if n != held]
         offsets = np.arange(-0.25, 0.2501, 0.02)
         grid = np.array([(gaze_xy[0] + dx, gaze_xy[1] + dy) for dx in offsets for dy in offsets])
         grid = grid[np.argsort(np.linalg.norm(grid - gaze_xy, axis=1), kind="stable")]
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - TABLE_EDGE_MARGIN_M
-        spots = []
-        for p in grid:
+        yaws = yaw_now + np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
+        # fits[g, j]: the footprint turned by yaws[j] at grid[g] lies on the table and keeps
+        # the margin from every other footprint (convex outlines seen from above).
+        fits = np.ones((len(grid), len(yaws)), dtype=bool)
+        for j, yaw in enumerate(yaws):
+            F = hull @ geo.Rz(yaw)[:2, :2].T
+            corners = np.abs(grid[:, None] + F[None] - self.table_center)  # (G, H, 2)
+            fits[:, j] = np.all(corners <= half, axis=(1, 2))
+            r_F = np.max(np.linalg.norm(F, axis=1))
+            for o in others:
+                # Only grid points whose bounding circles come within the margin are measured.
+                c_o = o.mean(axis=0)
+                r_o = np.max(np.linalg.norm(o - c_o, axis=1))
+                near = np.flatnonzero(fits[:, j] & (np.linalg.norm(grid - c_o, axis=1)
+                                                    < r_F + r_o + SPOT_MARGIN_M))
+                # The footprint at p meets o's outline where p is in o ⊖ F (their Minkowski
+                # difference): its gap to o is p's distance from that polygon.
+                D = geo.hull_2d((o[:, None] - F[None]).reshape(-1, 2))
+                fits[near, j] = geo.polygon_distances(grid[near], D) >= SPOT_MARGIN_M
+        spots, positions = [], []
+        for p, row in zip(grid, fits, strict=True):
             # Spread the candidates: a spot 4 cm from one already taken adds little.
-            if any(np.linalg.norm(p - q) < SPOT_SPREAD_M for q, _ in spots):
+            if not row.any() or any(np.linalg.norm(p - q) < SPOT_SPREAD_M for q in positions):
                 continue
-            for yaw in yaw_now + np.array([0.0, np.pi / 2, np.pi, -np.pi / 2]):
-                footprint = hull @ geo.Rz(yaw)[:2, :2].T + p
-                if np.any(np.abs(footprint - self.table_center) > half):
-                    continue
-                if all(np.min(np.linalg.norm(footprint[:, None] - o[None], axis=2))
-                       >= SPOT_MARGIN_M for o in others):
-                    spots.append((p, float(yaw)))
-            if len(spots) >= SET_DOWN_CANDIDATES:
+            spots += [(p, float(yaw)) for yaw, ok in zip(yaws, row, strict=True) if ok]
+            positions.append(p)
+            if len(positions) >= SET_DOWN_SPOTS:
                 break
-        return spots[:SET_DOWN_CANDIDATES]
+        return spots
 
     def _retreat(self, scene, end: JointState, snapshot):
         X_WG = scene.X_WG(end.q)
@@ -781,22 +855,39 @@ class PrimitivePlanner:
             return [self._motion("drop", trajectory, monitored=True)], post, clearance
         raise _Refuse("drop: " + "; ".join(reasons))
 
-    def _manipulate_pour(self, scene, snapshot, start, held, target):
-        X_WH = scene.X_WO(held, snapshot.q)
+    def _pour_tilt(self, held, X_WH):
+        """(pivot, axis, angle) of the pour of ``held`` standing at X_WH: about its pour point,
+        toward its pour direction."""
         point, d_O = POUR_POINT[held]
         p_P = (X_WH @ geo.frame_in_object(held, point))[:3, 3]
         axis = _tilt_axis(X_WH[:3, :3] @ np.asarray(d_O, dtype=float))
-        tilt = POUR_TILT_RAD[held]
+        return p_P, axis, POUR_TILT_RAD[held]
+
+    def _pour_reachable(self, scene, held, X_WH, q):
+        """Whether the pour's tilt can be followed from the arm at ``q`` holding ``held`` at
+        X_WH (IK of its tilt poses only; the pour itself plans the motion)."""
+        pivot, axis, tilt = self._pour_tilt(held, X_WH)
+        try:
+            self._ik_chain(scene, self._pose_goals("pour tilt", held, _tilt_poses(
+                X_WH, pivot, axis, tilt), CONTACT_CLEARANCE_M), q)
+        except _Refuse:
+            return False
+        return True
+
+    def _manipulate_pour(self, scene, snapshot, start, held, target):
+        X_WH = scene.X_WO(held, snapshot.q)
+        p_P, axis, tilt = self._pour_tilt(held, X_WH)
         stages, clearance = self._tilt_and_return(scene, start, held, X_WH, p_P, axis, tilt,
                                                   "pour", POUR_HOLD_S, monitored_tilt=True)
-        post = PostCondition("poured", held, target, {"tilt_rad": tilt, "point": point})
+        post = PostCondition("poured", held, target, {"tilt_rad": tilt,
+                                                      "point": POUR_POINT[held][0]})
         return stages, post, clearance
 
     def _tilt_and_return(self, scene, start, held, X_WH, pivot, axis, tilt, label, hold_s,
                          monitored_tilt=False):
         """Tilt the held object about a world line (10° steps), hold, and tilt it back."""
+        out = _tilt_poses(X_WH, pivot, axis, tilt)
         steps = np.linspace(0, tilt, max(2, int(np.ceil(tilt / np.deg2rad(10))) + 1))[1:]
-        out = [geo.rotate_about(X_WH, pivot, axis, a) for a in steps]
         back = [geo.rotate_about(X_WH, pivot, axis, a) for a in steps[::-1][1:]] + [X_WH]
         trajectory_out, c1 = self._held_path(scene, start, held, out, f"{label} tilt")
         hold = self._hold_stage(f"{label} hold", trajectory_out.final, hold_s)
@@ -911,6 +1002,28 @@ class PrimitivePlanner:
     def _manipulate_screw(self, scene, snapshot, start, held, target):
         return self._manipulate_close(scene, snapshot, start, held, target, twist=-UNSCREW_RAD,
                                       release=True, lower=False, label="screw")
+
+
+def _tilt_poses(X_WH, pivot, axis, tilt):
+    """Poses of X_WH turned about the line (pivot, axis) in 10° steps up to ``tilt``."""
+    steps = np.linspace(0, tilt, max(2, int(np.ceil(tilt / np.deg2rad(10))) + 1))[1:]
+    return [geo.rotate_about(X_WH, pivot, axis, a) for a in steps]
+
+
+def path_check_points(trajectory, step_rad: float = PATH_CHECK_STEP_RAD,
+                      dt_s: float = PATH_SAMPLE_S) -> np.ndarray:
+    """Joint positions (N, 7) along a trajectory where its collisions are checked: its start,
+    its end, and wherever some joint has moved ``step_rad`` since the last check point
+    (sampled every ``dt_s``). Spaced by motion, not time: a slow stretch is not checked more
+    densely than a fast one, and no stretch less densely than every 0.015 rad."""
+    _, q, _, _ = trajectory.sample(dt_s)
+    keep, last = [0], q[0]
+    for k in range(1, len(q) - 1):
+        if np.max(np.abs(q[k + 1] - last)) > step_rad:
+            keep.append(k)
+            last = q[k]
+    keep.append(len(q) - 1)
+    return q[keep]
 
 
 def _rest_segment(q, seconds):

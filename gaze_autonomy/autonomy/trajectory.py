@@ -79,6 +79,7 @@ class JointTrajectory:
         self.segments = list(segments)
         self.start_s = float(start_s)
         self._ends = np.cumsum([s.duration for s in self.segments])
+        self._samples: dict = {}
 
     @property
     def duration(self) -> float:
@@ -101,16 +102,23 @@ class JointTrajectory:
         return JointState(np.array(q), np.array(v), np.array(a))
 
     def sample(self, dt_s: float = 0.01):
-        """Times (N,) from the start and positions, velocities, accelerations (N, 7)."""
-        n = max(2, int(np.ceil(self.duration / dt_s)) + 1)
-        t = np.linspace(0.0, self.duration, n)
-        states = [self.value(self.start_s + ti) for ti in t]
-        return (
-            t,
-            np.array([s.q for s in states]),
-            np.array([s.v for s in states]),
-            np.array([s.a for s in states]),
-        )
+        """Times (N,) from the start and positions, velocities, accelerations (N, 7) (kept:
+        a trajectory is never changed, and its samples are asked for more than once)."""
+        if dt_s not in self._samples:
+            n = max(2, int(np.ceil(self.duration / dt_s)) + 1)
+            t = np.linspace(0.0, self.duration, n)
+            q, v, a = np.empty((n, DOFS)), np.empty((n, DOFS)), np.empty((n, DOFS))
+            k, begin = 0, 0.0
+            for i, tau in enumerate(t):
+                while k < len(self.segments) - 1 and tau > self._ends[k]:
+                    begin = self._ends[k]
+                    k += 1
+                segment = self.segments[k]
+                q[i], v[i], a[i] = segment.at_time(min(tau - begin, segment.duration))
+            for array in (t, q, v, a):
+                array.flags.writeable = False
+            self._samples[dt_s] = (t, q, v, a)
+        return self._samples[dt_s]
 
     @property
     def final(self) -> JointState:

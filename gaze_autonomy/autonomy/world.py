@@ -21,6 +21,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, Multibod
 from pydrake.multibody.tree import JacobianWrtVariable, QuaternionFloatingJoint
 from pydrake.systems.framework import DiagramBuilder
 
+from gaze_autonomy.autonomy import geometry
 from gaze_autonomy.errors import SceneError, allowed
 from gaze_autonomy.scene import arm as arm_models
 from gaze_autonomy.scene import controllers, grasping
@@ -40,6 +41,8 @@ HEAD_KEEP_OUT_M = 0.115
 # Pairs farther apart than this are not reported by clearance queries (a clearance reported
 # as this bound means "at least this").
 CLEARANCE_QUERY_M = 0.03
+# The name ``PlanningScene.geometries`` gives the gripper's collision geometries by.
+GRIPPER_GEOMETRIES = "<gripper>"
 
 
 @dataclass
@@ -110,6 +113,9 @@ class PlanningScene:
             plant, scene_graph, scene_graph.GetMyMutableContextFromRoot(self.context),
             self.robot_bodies,
         )
+        self._ignored, self._ignored_names, self._id_sets = [], [], {}
+        self._arm_v = None
+
         self._filters = scene_graph.collision_filter_manager(
             scene_graph.GetMyMutableContextFromRoot(self.context)
         )
@@ -123,7 +129,12 @@ class PlanningScene:
             )
 
     def geometries(self, name: str) -> GeometrySet:
-        """The collision geometries of an object (or 'table'; '*': every geometry)."""
+        """The collision geometries of an object (or 'table'; '*': every geometry;
+        GRIPPER_GEOMETRIES: the gripper's)."""
+        if name == GRIPPER_GEOMETRIES:
+            return GeometrySet([g for i in self.plant.GetBodyIndices(self.gripper_instance)
+                                for g in self.plant.GetCollisionGeometriesForBody(
+                                    self.plant.get_body(i))])
         if name == "*":
             inspector = self.scene_graph.model_inspector()
             return GeometrySet([g for g in inspector.GetAllGeometryIds()
@@ -165,51 +176,102 @@ class PlanningScene:
 
     def ignoring(self, pairs):
         """A context manager that leaves the given (name, name) collision pairs out ('*' as
-        the second name: the first against everything)."""
+        the second name: the first against everything) of this scene's clearance queries.
+
+        The pairs are dropped from the query results in Python (cheap: a SceneGraph filter
+        declaration costs milliseconds to apply and remove); ``drake_filtered`` applies them
+        to SceneGraph itself for a solver's collision constraint."""
+        return _Ignoring(self, pairs)
+
+    def drake_filtered(self, arm_links_only: bool = False):
+        """A context manager that applies the pairs being ignored as SceneGraph filters
+        (``arm_links_only``: also the hand's, gripper and held object, against everything)."""
+        pairs = list(self._ignored_names)
+        if arm_links_only:
+            pairs += [(GRIPPER_GEOMETRIES, "*")] + ([(self.held, "*")] if self.held else [])
         return _TransientFilter(self, pairs)
+
+    def _ids(self, name: str):
+        """Collision geometry ids of an object ('table'), None for '*' (every geometry)."""
+        if name == "*":
+            return None
+        if name not in self._id_sets:
+            body = self.table_body if name == SUPPORT_SURFACE_NAME else self.bodies[name]
+            self._id_sets[name] = frozenset(self.plant.GetCollisionGeometriesForBody(body))
+        return self._id_sets[name]
+
+    def _kept_ids(self, a, b) -> bool:
+        for A, B in self._ignored:
+            if ((a in A and (B is None or b in B)) or (b in A and (B is None or a in B))):
+                return False
+        return True
+
+    def _pairs(self, max_distance_m: float):
+        """Signed distances (id_A, id_B, distance) of the kept pairs within the bound."""
+        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
+        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance_m)
+        return [(p.id_A, p.id_B, p.distance) for p in pairs
+                if not self._ignored or self._kept_ids(p.id_A, p.id_B)]
+
+    def clearances_m(self, q=None, max_distance_m: float = CLEARANCE_QUERY_M):
+        """(all, arm links): the smallest signed distance between the robot (with the held
+        object) and the rest, and between an arm link (not the gripper, not the held object)
+        and anything; both from one query, each at most ``max_distance_m``. Negative: the
+        deepest penetration. The safety monitor lets the hand touch but keeps the arm's links
+        1 mm from everything."""
+        if q is not None:
+            self.set_arm(q)
+        overall = arm = max_distance_m
+        links = self._arm_link_geometries
+        for a, b, d in self._pairs(max_distance_m):
+            d = -np.inf if d != d else d  # a distance that cannot be computed is not clear
+            overall = min(overall, d)
+            if a in links or b in links:
+                arm = min(arm, d)
+        return overall, arm
 
     def clearance_m(self, q=None) -> float:
         """The smallest signed distance between the robot (with the held object) and the rest."""
-        if q is not None:
-            self.set_arm(q)
-        return grasping.min_robot_distance_m(self.plant, self.plant_context, CLEARANCE_QUERY_M)
+        return self.clearances_m(q)[0]
 
     def arm_link_clearance_m(self, q=None, max_distance_m: float = 0.005) -> float:
-        """The smallest distance between an arm link (not the gripper, not the held object)
-        and anything else (at most ``max_distance_m``). The safety monitor lets the hand touch
-        but keeps the arm's links 1 mm from everything."""
-        if q is not None:
-            self.set_arm(q)
-        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
-        pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance_m)
-        return min([p.distance for p in pairs if p.id_A in self._arm_link_geometries
-                    or p.id_B in self._arm_link_geometries], default=max_distance_m)
-
-    def penetration_m(self, q=None) -> float:
-        """The deepest penetration (m, >= 0) between the robot (with the held object) and the
-        rest; 0 when nothing touches. Cheaper than a clearance query."""
-        if q is not None:
-            self.set_arm(q)
-        query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
-        return max([p.depth for p in query.ComputePointPairPenetration()], default=0.0)
+        """The smallest distance between an arm link and anything else (at most
+        ``max_distance_m``)."""
+        return self.clearances_m(q, max_distance_m)[1]
 
     def tool_speed_m_s(self, q, v) -> np.ndarray:
         """Speed (N,) of the gripper's grasp frame origin for joint states (N, 7)."""
         plant, ctx = self.plant, self.plant_context
+        if self._arm_v is None:
+            self._arm_v = np.array([plant.GetJointByName(n, self.arm_instance).velocity_start()
+                                    for n in arm_models.GEN3_JOINT_NAMES])
+        W = plant.world_frame()
         speeds = np.empty(len(q))
-        nv = plant.num_velocities()
-        arm_v = np.array([plant.GetJointByName(n, self.arm_instance).velocity_start()
-                          for n in arm_models.GEN3_JOINT_NAMES])
         for k in range(len(q)):
             self.set_arm(q[k])
             J = plant.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, self.gripper_frame, np.zeros(3),
-                plant.world_frame(), plant.world_frame(),
-            )
-            full = np.zeros(nv)
-            full[arm_v] = v[k]
-            speeds[k] = np.linalg.norm(J @ full)
+                ctx, JacobianWrtVariable.kV, self.gripper_frame, np.zeros(3), W, W)
+            speeds[k] = np.linalg.norm(J[:, self._arm_v] @ v[k])
         return speeds
+
+
+class _Ignoring:
+    def __init__(self, scene: PlanningScene, pairs):
+        self._scene, self._pairs = scene, list(pairs)
+
+    def __enter__(self):
+        for a, b in self._pairs:
+            a, b = (b, a) if a == "*" else (a, b)
+            self._scene._ignored.append((self._scene._ids(a), self._scene._ids(b)))
+            self._scene._ignored_names.append((a, b))
+        return self._scene
+
+    def __exit__(self, *exc):
+        n = len(self._pairs)
+        if n:
+            del self._scene._ignored[-n:]
+            del self._scene._ignored_names[-n:]
+        return False
 
 
 class _TransientFilter:
@@ -237,6 +299,10 @@ class PlanningWorld:
         self.scenario = scenario
         self.object_names = tuple(p.name for p in scenario.objects)
         self._scenes: dict = {}
+        # The objects' convex hulls (set-down footprints, carry heights), loaded once here
+        # rather than in the first plan that needs them (trimesh's import alone takes seconds).
+        for name in self.object_names:
+            geometry.hull_vertices(name)
 
     def scene(self, held: str = "") -> PlanningScene:
         if held and held not in self.object_names:

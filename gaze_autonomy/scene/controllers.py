@@ -2,18 +2,23 @@
 
 Arm: Drake's ``InverseDynamicsController`` (computed torque, PID on joint positions) on a
 separate 7-DOF control plant that holds the arm and the gripper lumped into one rigid body at
-the flange, followed by a saturation at the actuators' effort limits. Gripper: the plant's own
+the flange, plus the held object's weight as a feed-forward (``HeldLoadFeedforward``: the
+controller is told the payload, as a real arm's is), followed by a saturation at the
+actuators' effort limits. Gripper: the plant's own
 implicit PD controllers on the two finger sliders, driven by a desired opening width; their
 force is clipped by the finger actuators' effort limits. Everything here is Drake C++ systems,
 so no Python runs in the physics loop. See ``scene/README.md`` for why.
 """
 
 import numpy as np
+from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.tree import JacobianWrtVariable, JointActuatorIndex, PdControllerGains
 from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.primitives import MatrixGain, Saturation
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import Adder, MatrixGain, Saturation
 
 from gaze_autonomy.errors import SceneError
 from gaze_autonomy.scene import arm as arm_models
@@ -104,10 +109,65 @@ def check_arm_actuation_order(plant, arm_instance) -> None:
         )
 
 
+def held_load_torque(J_v_WC, mass_kg: float, gravity_W) -> np.ndarray:
+    """Joint torques (7,) that carry a point mass at C whose translational Jacobian (3, 7) is
+    ``J_v_WC``: minus the generalized force its weight exerts, −Jᵀ·m·g."""
+    return -np.asarray(J_v_WC).T @ (mass_kg * np.asarray(gravity_W, dtype=float))
+
+
+class HeldLoadFeedforward(LeafSystem):
+    """The held object's weight as arm joint torques, for the arm controller to add.
+
+    The control plant knows the arm and the gripper, not what the gripper holds: a held
+    object's weight would show up as tracking error (a 1 kg bottle held out lags joint 6 by
+    0.08 rad). Given which object is held, this computes −Jᵀ·m·g at its centre of mass on the
+    control plant (gravity only: the carried objects move slowly, their inertial forces are
+    small beside their weight).
+
+    Inputs: ``arm_state`` (14, station arm state), ``grasp_state`` (1, the held object's
+    index or −1), ``body_poses`` (the station plant's). Output: ``torque`` (7).
+    """
+
+    def __init__(self, control_plant, object_bodies):
+        super().__init__()
+        self._plant = control_plant
+        self._context = control_plant.CreateDefaultContext()
+        self._ee = control_plant.GetFrameByName(arm_models.GEN3_END_EFFECTOR_FRAME)
+        self._gravity = control_plant.gravity_field().gravity_vector()
+        self._bodies = [int(b.index()) for b in object_bodies]
+        self._mass = [b.default_mass() for b in object_bodies]
+        self._com_B = [np.asarray(b.default_com(), dtype=float) for b in object_bodies]
+        self._arm_state = self.DeclareVectorInputPort("arm_state", 14)
+        self._grasp_state = self.DeclareVectorInputPort("grasp_state", 1)
+        self._body_poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareVectorOutputPort("torque", 7, self._calc_torque)
+
+    def _calc_torque(self, context, output):
+        held = int(round(self._grasp_state.Eval(context)[0]))
+        if held < 0 or held >= len(self._bodies):
+            output.SetFromVector(np.zeros(7))
+            return
+        q = np.asarray(self._arm_state.Eval(context))[:7]
+        self._plant.SetPositions(self._context, q)
+        p_WC = self._body_poses.Eval(context)[self._bodies[held]].multiply(self._com_B[held])
+        X_WEe = self._ee.CalcPoseInWorld(self._context)
+        p_EeC = X_WEe.inverse().multiply(p_WC)
+        J = self._plant.CalcJacobianTranslationalVelocity(
+            self._context, JacobianWrtVariable.kV, self._ee, p_EeC,
+            self._plant.world_frame(), self._plant.world_frame())
+        output.SetFromVector(held_load_torque(J, self._mass[held], self._gravity))
+
+
 def add_arm_controller(
-    builder, plant, arm_instance, gripper_instance, X_WBase, gains: ArmControllerConfig
+    builder, plant, arm_instance, gripper_instance, X_WBase, gains: ArmControllerConfig,
+    object_bodies=(), grasp_state=None,
 ):
-    """Adds the inverse-dynamics arm controller; returns its desired-state input port (14)."""
+    """Adds the inverse-dynamics arm controller; returns its desired-state input port (14).
+
+    With ``grasp_state`` (the grasp controller's held-object index output) the held one of
+    ``object_bodies`` is carried by a ``HeldLoadFeedforward`` added to the controller's torque.
+    """
     check_arm_actuation_order(plant, arm_instance)
     control_plant = make_arm_control_plant(plant, arm_instance, gripper_instance, X_WBase)
     controller = builder.AddNamedSystem(
@@ -125,7 +185,18 @@ def add_arm_controller(
     builder.Connect(
         plant.get_state_output_port(arm_instance), controller.get_input_port_estimated_state()
     )
-    builder.Connect(controller.get_output_port_control(), saturation.get_input_port())
+    torque = controller.get_output_port_control()
+    if grasp_state is not None:
+        load = builder.AddNamedSystem(
+            "held_load_feedforward", HeldLoadFeedforward(control_plant, object_bodies))
+        builder.Connect(plant.get_state_output_port(arm_instance), load.GetInputPort("arm_state"))
+        builder.Connect(grasp_state, load.GetInputPort("grasp_state"))
+        builder.Connect(plant.get_body_poses_output_port(), load.GetInputPort("body_poses"))
+        total = builder.AddNamedSystem("arm_torque_sum", Adder(2, 7))
+        builder.Connect(torque, total.get_input_port(0))
+        builder.Connect(load.get_output_port(), total.get_input_port(1))
+        torque = total.get_output_port()
+    builder.Connect(torque, saturation.get_input_port())
     builder.Connect(saturation.get_output_port(), plant.get_actuation_input_port(arm_instance))
     return controller.get_input_port_desired_state()
 

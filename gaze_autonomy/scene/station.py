@@ -125,15 +125,17 @@ def build_station(scenario: Scenario, meshcat=None, show_contacts: bool = False)
     plant.SetDefaultPositions(gripper_instance, open_fingers)
     grasping.set_proxy_default_poses(plant, gripper_grasp_frame, proxy_joints)
 
-    arm_desired = controllers.add_arm_controller(
-        builder, plant, arm_instance, gripper_instance, X_WBase, scenario.arm_controller
-    )
     gripper_command, gripper_state = controllers.add_gripper_controller(
         builder, plant, gripper_instance
     )
     grasp_controller = builder.AddNamedSystem(
         "grasp_controller",
         grasping.GraspController(plant, gripper_grasp_frame, object_bodies, scenario.grasp),
+    )
+    # The arm controller carries the held object's weight (grasp_controller says which).
+    arm_desired = controllers.add_arm_controller(
+        builder, plant, arm_instance, gripper_instance, X_WBase, scenario.arm_controller,
+        object_bodies, grasp_controller.GetOutputPort("attached"),
     )
     builder.Connect(
         plant.get_body_poses_output_port(), grasp_controller.GetInputPort("body_poses")
