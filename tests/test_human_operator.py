@@ -460,3 +460,62 @@ def test_a_move_arrives_over_its_target_or_low_over_the_table():
     assert not arrived(view(over_pitcher), "spoon", "mug", drop)
     assert arrived(view(np.array([0.5, 0.2, 0.80])), "spoon", "table", None)
     assert not arrived(view(np.array([0.5, 0.2, 0.95])), "spoon", "table", None)
+
+
+def _first_seen_done(prim, spoon_poses, names=("pitcher", "mug", "spoon")):
+    """Time (s) at which ``prim`` is first seen done while the held spoon follows
+    ``spoon_poses`` [(p_WO, R_WO)] at 60 Hz (the gripper 10 cm above it); None if never."""
+    from gaze_autonomy.human.world_view import Progress, WorldView, primitive_done
+
+    p_fixed = np.array([[0.3, 0.0, 0.75], [0.22, -0.2, 0.75]])
+    q_up = np.array([1.0, 0.0, 0.0, 0.0])
+    progress, previous = Progress(), None
+    for k, (p, R) in enumerate(spoon_poses):
+        q = RotationMatrix(R).ToQuaternion().wxyz()
+        view = WorldView(k * DT, names, np.vstack([p_fixed, p]), np.vstack([q_up, q_up, q]),
+                         p + [0.0, 0.0, 0.1], q, held=2)
+        done, progress = primitive_done(prim, None, view, previous, progress, 0.75)
+        if done:
+            return k * DT
+        previous = view
+    return None
+
+
+def test_a_slanted_lowering_into_the_pitcher_is_not_a_stir_but_circling_is():
+    """The executor's move lowered the spoon into the pitcher at a slant (8 cm sideways) after
+    a pause above it: with the horizontal path alone that was a stir seen done, one primitive
+    early. A stir is circling: the path's heading turns."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.manipulation import tool_point
+
+    stir = Primitive(verb="manipulate", target="pitcher", held="spoon", subverb="stir")
+    inside = np.array([0.3, 0.0, 0.90]) - tool_point("spoon")
+    R = np.eye(3)
+    s = np.linspace(0.0, 1.0, 180)[:, None]
+    lowering = inside + [-0.05, 0.0, 0.10] + s * np.array([0.08, 0.0, -0.15])
+    # ... and settles with contact jitter, 3 mm back and forth.
+    rest = [inside + [0.03 + 0.003 * (-1) ** k, 0.0, -0.05] for k in range(60)]
+    assert _first_seen_done(stir, [(p, R) for p in [*lowering, *rest]]) is None
+    a = np.linspace(0.0, 4 * np.pi, 240)  # two 1 cm circles in 4 s, as the executor stirs
+    circles = inside + 0.01 * np.column_stack([np.cos(a) - 1.0, np.sin(a), 0 * a])
+    t = _first_seen_done(stir, [(p, R) for p in [*circles, *[circles[-1]] * 30]])
+    assert t is not None and t >= 4.0  # seen once it stopped circling
+
+
+def test_a_drop_is_seen_done_when_the_spoon_has_rolled_back_not_at_the_roll():
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.manipulation import tool_point
+
+    drop = Primitive(verb="manipulate", target="mug", held="spoon", subverb="drop")
+    bowl_W = np.array([0.22, -0.2, 0.88])
+
+    def posed(angle):
+        R = RotationMatrix.MakeXRotation(angle).matrix()
+        return bowl_W - R @ tool_point("spoon"), R  # rolled about the bowl
+
+    roll = np.deg2rad(45.0) * np.concatenate(
+        [np.linspace(0, 1, 60), np.ones(60), np.linspace(1, 0, 60), np.zeros(30)])
+    poses = [posed(a) for a in roll]
+    assert _first_seen_done(drop, poses[:120]) is None  # rolled and paused: not over
+    t = _first_seen_done(drop, poses)
+    assert t is not None and t >= 3.0

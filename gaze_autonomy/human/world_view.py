@@ -14,7 +14,7 @@ judges a primitive by its post-condition as a person would see it:
 - close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
 - stir / scoop / drop / pour / spray: H worked in T's region (seen moving there, then in it
   for ACT_SEEN_SHARE of the act's nominal time, with the act's own motion: a stir's circling,
-  a scoop's dip and lift, a drop's roll, a spray's nods; pour: tilted past
+  a scoop's dip and lift, a drop's roll and return, a spray's nods; pour: tilted past
   POUR_SEEN_TILT_RAD and back upright) and then stayed at rest for STILL_S or left.
 
 A wrong primitive is seen as a person sees it: the gripper closing in on an object other than
@@ -24,6 +24,7 @@ it should go to a target.
 """
 
 import functools
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -60,6 +61,19 @@ ACT_SEEN_SHARE = 0.2
 # ... and the act's own motion: a stir's circling (the gripper's horizontal path), a scoop's
 # dip-and-lift (upward path and turning), a drop's roll, a spray's nods (turning).
 STIR_SEEN_M = 0.06
+# ... and circling, not a carry or a lowering that drifts sideways: the horizontal heading of
+# those path steps turns one way by this much in all (an executor's move paused short of the
+# pitcher, carried on 15 cm and lowered the spoon in, and was taken for a stir). Steps with
+# less sideways motion than HEADING_STEP_M carry no heading; a turn of more than
+# HEADING_MAX_STEP_RAD between steps (jitter going back and forth) is no circling.
+STIR_SEEN_TURN_RAD = np.pi
+HEADING_STEP_M = 0.002
+HEADING_MAX_STEP_RAD = np.pi / 2
+# A spoon stirs and scoops with its bowl inside the container: at most this above the rim (m).
+SPOON_INSIDE_ABOVE_TOP_M = 0.02
+# A drop's roll is over when the spoon is back: rolled this far from how it came in, then
+# back within DROP_BACK_RAD (a pause at the far end of the roll is not its end).
+DROP_BACK_RAD = np.deg2rad(12.0)
 PATH_RESOLUTION_M = 0.004
 SCOOP_SEEN_UP_M = 0.01
 SCOOP_SEEN_TURN_RAD = np.deg2rad(10.0)
@@ -284,6 +298,15 @@ class Progress:
     path_up_m: float = 0.0
     turn_rad: float = 0.0
     anchor_W: tuple | None = None
+    # How much the horizontal heading of the path steps has turned (signed: a circle one way
+    # adds up, back and forth cancels), and the last heading.
+    heading_turned_rad: float = 0.0
+    heading_rad: float = math.nan
+    # The held object's rotation when the act began (first seen in the region), how far it
+    # has turned from it at most, and now (rad).
+    R_start: np.ndarray | None = None
+    away_max_rad: float = 0.0
+    away_now_rad: float = 0.0
 
 
 def _in_act_region(view: WorldView, prim: Primitive) -> bool:
@@ -294,7 +317,12 @@ def _in_act_region(view: WorldView, prim: Primitive) -> bool:
         horizontal, vertical = seat_offset_m(view, held, target)
         return horizontal < SEAT_RADIUS_M + 0.05 and vertical < 0.2
     extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
-    return over_target(view, working_point_W(view, held, subverb), target, extra)
+    point = working_point_W(view, held, subverb)
+    if subverb in ("stir", "scoop"):
+        top = float(view.pose(target)[0][2]) + float(_spec(target).extents_m[2])
+        if point[2] > top + SPOON_INSIDE_ABOVE_TOP_M:
+            return False
+    return over_target(view, point, target, extra)
 
 
 def primitive_done(
@@ -370,16 +398,31 @@ def _manipulation_done(prim, view, previous, progress, dt) -> tuple[bool, Progre
     still = progress.still_s + dt if still_now else 0.0
     path_h, path_up, turn = progress.path_horizontal_m, progress.path_up_m, progress.turn_rad
     anchor = progress.anchor_W
+    heading_turned, heading = progress.heading_turned_rad, progress.heading_rad
+    R_start, away_max, away_now = progress.R_start, progress.away_max_rad, progress.away_now_rad
     if in_region and previous is not None:
         if anchor is None:
             anchor = tuple(view.p_WG)
+        if R_start is None:
+            R_start = view.R_WO[i]
         d = view.p_WG - np.asarray(anchor)
         if np.linalg.norm(d) >= PATH_RESOLUTION_M:
-            path_h += float(np.hypot(d[0], d[1]))
+            sideways = float(np.hypot(d[0], d[1]))
+            path_h += sideways
             path_up += max(0.0, float(d[2]))
             anchor = tuple(view.p_WG)
+            if sideways >= HEADING_STEP_M:
+                new_heading = math.atan2(float(d[1]), float(d[0]))
+                if math.isfinite(heading):
+                    step = math.remainder(new_heading - heading, 2 * math.pi)
+                    if abs(step) <= HEADING_MAX_STEP_RAD:
+                        heading_turned += step
+                heading = new_heading
         turn += _angular_speed(view, previous, i) * dt
-    progress = Progress(worked, max_tilt, engaged, still, path_h, path_up, turn, anchor)
+        away_now = rotation_angle_rad(R_start, view.R_WO[i])
+        away_max = max(away_max, away_now)
+    progress = Progress(worked, max_tilt, engaged, still, path_h, path_up, turn, anchor,
+                        heading_turned, heading, R_start, away_max, away_now)
     enough = worked >= ACT_SEEN_SHARE * MANIPULATE_DURATION_S[subverb] and _act_seen(
         subverb, progress, tilt_rad(view.R_WO[i])
     )
@@ -388,15 +431,25 @@ def _manipulation_done(prim, view, previous, progress, dt) -> tuple[bool, Progre
     return done, progress
 
 
+def rotation_angle_rad(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """The angle of the rotation from R_a to R_b (rad, in [0, pi])."""
+    c = (float(np.trace(np.asarray(R_a).T @ np.asarray(R_b))) - 1.0) / 2.0
+    return math.acos(min(1.0, max(-1.0, c)))
+
+
 def _act_seen(subverb: str, progress: Progress, tilt_now_rad: float) -> bool:
     """Whether the act's own motion was seen (a spoon lowered into a pot is not a stir)."""
     if subverb == "stir":
-        return progress.path_horizontal_m >= STIR_SEEN_M
+        return (progress.path_horizontal_m >= STIR_SEEN_M
+                and abs(progress.heading_turned_rad) >= STIR_SEEN_TURN_RAD)
+    if subverb == "drop":
+        return (progress.away_max_rad >= TURN_SEEN_RAD["drop"]
+                and progress.away_now_rad <= DROP_BACK_RAD)
     if subverb == "scoop":
         return progress.path_up_m >= SCOOP_SEEN_UP_M and progress.turn_rad >= SCOOP_SEEN_TURN_RAD
     if subverb == "pour":
         return progress.max_tilt_rad > POUR_SEEN_TILT_RAD and tilt_now_rad < UPRIGHT_RAD
-    return progress.turn_rad >= TURN_SEEN_RAD.get(subverb, 0.0)  # drop, spray
+    return progress.turn_rad >= TURN_SEEN_RAD.get(subverb, 0.0)  # spray
 
 
 def _nearest_grasp_distance(view: WorldView, name: str) -> float:

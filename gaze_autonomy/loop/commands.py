@@ -20,7 +20,6 @@ from gaze_autonomy.io_atomic import (
     write_text_atomic,
 )
 
-RECORDING_FPS = 30.0
 # The activity of the committed diagrams/ (the loop's structure does not depend on it).
 DIAGRAM_ACTIVITY = "powdered_drink"
 
@@ -69,25 +68,14 @@ def summary_lines(outcome) -> list[str]:
 
 
 def _cmd_simulate(args) -> int:
+    from gaze_autonomy.viz.meshcat_session import open_meshcat, write_recording
     from gaze_autonomy.viz.overlays import add_caption_to_html, caption_timeline
 
     if args.out:
         check_output_file(Path(args.out), "--out")
     if args.record:
         check_output_file(Path(args.record), "--record")
-    meshcat = None
-    if args.meshcat or args.record:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        from gaze_autonomy.viz.camera import set_workspace_camera
-
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        set_workspace_camera(meshcat)
-        if args.meshcat:
-            print(f"meshcat: {meshcat.web_url()}", file=sys.stderr)
-        if args.record:
-            meshcat.StartRecording(frames_per_second=RECORDING_FPS,
-                                   set_visualizations_while_recording=args.meshcat)
+    meshcat = open_meshcat(args.meshcat, bool(args.record))
     start = time.perf_counter()
 
     def progress(t_s, log):
@@ -104,12 +92,10 @@ def _cmd_simulate(args) -> int:
                           "--out")
         print(f"run record: {args.out}")
     if args.record:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
         intents = [(e.t_s, f"{e.verb} {e.target}") for e in outcome.run.events
                    if e.kind == "intent_onset"]
-        page = add_caption_to_html(meshcat.StaticHtml(), caption_timeline(outcome.status, intents))
-        write_text_atomic(Path(args.record), page, "--record")
+        captions = caption_timeline(outcome.status, intents)
+        write_recording(meshcat, args.record, lambda page: add_caption_to_html(page, captions))
         print(f"recording: {args.record}")
     return 0
 

@@ -20,10 +20,6 @@ from gaze_autonomy.io_atomic import (
     write_bytes_atomic,
     write_text_atomic,
 )
-from gaze_autonomy.viz.camera import set_workspace_camera
-
-RECORDING_FPS = 30.0
-
 
 # Drake names a system's Graphviz nodes and clusters after its process-wide system id
 # ("digraph _350", "cluster350diagram", "s350in", "s2:y0"): the ids move whenever anything
@@ -82,24 +78,12 @@ def _cmd_view(args) -> int:
 
     from gaze_autonomy.scene.scenario import load_scenario
     from gaze_autonomy.scene.station import simulate_scripted
+    from gaze_autonomy.viz.meshcat_session import open_meshcat, write_recording
 
     scenario = load_scenario(args.scenario)
     if args.record:
         check_output_file(Path(args.record), "--record")
-    meshcat = None
-    if args.meshcat or args.record:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        meshcat = Meshcat(MeshcatParams(host="localhost"))
-        set_workspace_camera(meshcat)
-        if args.meshcat:
-            print(f"meshcat: {meshcat.web_url()}", file=sys.stderr)
-            if sys.stdin.isatty():
-                input(f"open {meshcat.web_url()} in a browser, then press Enter to start ... ")
-        if args.record:
-            meshcat.StartRecording(
-                frames_per_second=RECORDING_FPS, set_visualizations_while_recording=args.meshcat
-            )
+    meshcat = open_meshcat(args.meshcat, bool(args.record), wait_for_browser=True)
     run = simulate_scripted(
         scenario,
         args.duration,
@@ -114,9 +98,7 @@ def _cmd_view(args) -> int:
         f"{run.max_joint_error_rad * 1e3:.1f} mrad"
     )
     if args.record:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        write_text_atomic(Path(args.record), meshcat.StaticHtml(), "--record")
+        write_recording(meshcat, args.record)
         print(f"recording: {args.record}")
     if args.meshcat and sys.stdin.isatty():
         input("meshcat stays up until you press Enter ... ")
