@@ -15,9 +15,14 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# The powdered drink in closed loop: the simulated person's gaze, the bundled recogniser and
+# the executor (threshold 0.5: at 0.6 the first reach never fires; see gaze_autonomy/loop/README.md).
+# 60 simulated seconds: the arm takes the pitcher's lid off and sets it down (the recogniser then
+# mistakes the spoon for the pitcher). About 3-5 minutes of wall time on two idle cores.
 demo: $(STAMP)
 	mkdir -p out
-	$(VENV)/bin/gaze-autonomy view --scenario powdered_drink --duration 8 --record out/demo.html
+	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --model models/recogniser \
+		--threshold 0.5 --max-time 60 --record out/demo.html --out out/demo.json
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -9,7 +9,8 @@ from gaze_autonomy.loop.records import LoopRun
 def test_simulate_writes_the_run_record_and_a_captioned_recording(tmp_path, capsys):
     out, record = tmp_path / "run.json", tmp_path / "run.html"
     status = cli.main(["simulate", "--scenario", "powdered_drink", "--trigger", "intent",
-                       "--max-time", "1.5", "--out", str(out), "--record", str(record)])
+                       "--max-time", "1.5", "--threshold", "0.55", "--out", str(out),
+                       "--record", str(record)])
     assert status == 0
     printed = capsys.readouterr().out
     assert "powdered_drink (trigger intent, operator seed 0): not completed" in printed

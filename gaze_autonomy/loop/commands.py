@@ -28,13 +28,13 @@ def simulate(activity, trigger="recogniser", seed=0, max_time_s=None, model_dir=
              threshold=None, meshcat=None, progress=None):
     """One closed-loop run (``loop.run.run_loop``), the executor's threshold optionally
     changed; returns its LoopOutcome."""
-    from gaze_autonomy.autonomy.config import load_executor_config
+    from gaze_autonomy.autonomy.config import load_executor_config, validate_executor_config
     from gaze_autonomy.loop.run import run_loop
 
     config = load_executor_config()
     if threshold is not None:
         config = dataclasses.replace(config, threshold=float(threshold))
-        config.validate()
+        validate_executor_config(config, "--threshold")
     return run_loop(activity, trigger, seed, model_dir=model_dir, meshcat=meshcat,
                     max_time_s=max_time_s, progress=progress, executor_config=config)
 

@@ -40,6 +40,10 @@ from gaze_autonomy.loop.signals import TABLE
 from gaze_autonomy.recording.types import VERBS
 from gaze_autonomy.scene.station import make_simulator
 
+# After the operator sees the activity done, the executor may still be finishing the last
+# primitive (the operator sees a lid closed before the gripper has opened and withdrawn): the
+# run goes on until the executor is no longer planning or executing, at most this long.
+FINISH_GRACE_S = 20.0
 # The cap when none is given: generous against the intent-driven times (the executor's
 # motions run at 0.22 m/s at the tool; powdered_drink's 21 primitives took 170 s scripted).
 DEFAULT_MAX_TIME_S = 600.0
@@ -130,7 +134,8 @@ class EventLog:
         self._observe_world(root, t)
         for monitor in self._extra:
             self.events.extend(monitor(root))
-        if self.done:
+        if self.done and (self._mode not in (Mode.PLANNING, Mode.EXECUTING)
+                          or t > self.done_s + FINISH_GRACE_S):
             self.stopped = "the operator saw the activity done"
         elif self._until is not None and self._until(self):
             self.stopped = "the caller's condition held"
