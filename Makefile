@@ -17,8 +17,9 @@ setup: $(STAMP)
 
 # The powdered drink in closed loop: the simulated person's gaze, the bundled recogniser and
 # the executor (threshold 0.5: at 0.6 the first reach never fires; see gaze_autonomy/loop/README.md).
-# 60 simulated seconds: the arm takes the pitcher's lid off and sets it down (the recogniser then
-# mistakes the spoon for the pitcher). About 3-5 minutes of wall time on two idle cores.
+# 60 simulated seconds: the arm takes the pitcher's lid off and sets it down, and the recogniser's
+# mistakes show (a wrong "manipulate pitcher" closes the lid again first; a wrong "reach pitcher"
+# is vetoed). 155 s of wall time measured on the shared two-core machine.
 demo: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --model models/recogniser \

@@ -75,7 +75,8 @@ def test_the_overlays_exist_from_the_first_frame():
 
     meshcat = Meshcat()
     parts = build_loop_diagram("powdered_drink", "intent", seed=0, meshcat=meshcat)
-    paths = ["/loop/ray", "/loop/hit"] + [LoopOverlays.halo_path(n) for n in parts.object_names]
+    paths = ["/loop/ray", "/loop/hit"] + [f(n) for n in parts.object_names
+                                          for f in (LoopOverlays.halo_path, LoopOverlays.fill_path)]
     assert all(meshcat.HasPath(p) for p in paths)  # created with the system, before any frame
     meshcat.StartRecording(frames_per_second=30.0, set_visualizations_while_recording=False)
     simulator = make_simulator(parts.diagram, parts.handles)

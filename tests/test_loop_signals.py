@@ -13,7 +13,7 @@ from gaze_autonomy.recording.types import VERBS
 from gaze_autonomy.viz.overlays import (
     add_caption_to_html,
     caption_timeline,
-    probability_colour,
+    fill_scale,
     ray_pose,
     target_probabilities,
 )
@@ -114,7 +114,8 @@ def test_overlay_colours_ray_and_caption():
     p[0, 1], p[3, 1], p[1, 0] = 0.5, 0.3, 0.2
     assert target_probabilities(p.ravel(), names, ("pitcher", "mug", "spoon")).tolist() == [
         0.8, 0.0, 0.2]
-    assert probability_colour(np.nan) == probability_colour(0.0) != probability_colour(1.0)
+    assert fill_scale(np.nan) == fill_scale(0.0) == [0.02, 0.02, 1.0]
+    assert fill_scale(0.5) == [0.5, 0.5, 1.0] and fill_scale(2.0) == [1.0, 1.0, 1.0]
     X, length = ray_pose([0, 0, 1], [0, 0, -2], [0, 0, 0.25])
     assert length == pytest.approx(0.75) and X.translation() == pytest.approx([0, 0, 0.625])
     assert ray_pose([0, 0, 1], [np.nan] * 3, [0, 0, 0]) is None

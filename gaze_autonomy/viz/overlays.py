@@ -1,5 +1,6 @@
 """Meshcat overlays of the closed loop: the gaze ray and its hit, each object's probability of
-being the target, and a caption (the robot's mode and primitive, the person's intent).
+being the target (a green fill, as wide as the probability, in a grey disc under the object),
+and a caption (the robot's mode and primitive, the person's intent).
 
 Meshcat recordings (``StaticHtml``) replay transforms and properties, not objects added while
 recording, so every overlay object is created once, in the constructor, and only moved,
@@ -26,14 +27,18 @@ HIT_RADIUS_M = 0.008
 HALO_RADIUS_M = 0.075
 HALO_HEIGHT_M = 0.004
 PUBLISH_PERIOD_S = 1.0 / 30.0  # the recordings' frame rate
-COLD = np.array([0.55, 0.55, 0.6, 0.15])  # probability 0
-HOT = np.array([0.1, 0.85, 0.2, 0.75])  # probability 1
+HALO_RGBA = (0.55, 0.55, 0.6, 0.25)  # the disc under each object
+FILL_RGBA = (0.1, 0.85, 0.2, 0.85)  # its green fill, as wide as the probability
+SHOWN_BELOW = 0.02  # a fill narrower than this is hidden
 
 
-def probability_colour(p: float) -> list:
-    """RGBA from grey and nearly clear (0) to green and opaque (1); NaN counts as 0."""
+def fill_scale(p: float) -> list:
+    """The green fill's scale (x, y, z) for probability ``p``: its radius is p times the
+    disc's (its area p²), z unchanged; NaN counts as 0. Recordings replay transforms, scales
+    and visibility (a colour change is not a recorded track), so the probability is shown as
+    the fill's size."""
     p = float(np.clip(np.nan_to_num(p, nan=0.0), 0.0, 1.0))
-    return list(COLD + (HOT - COLD) * p)
+    return [max(p, SHOWN_BELOW), max(p, SHOWN_BELOW), 1.0]
 
 
 def target_probabilities(pair: np.ndarray, names, objects) -> np.ndarray:
@@ -73,7 +78,7 @@ class LoopOverlays(LeafSystem):
         intent (8): the operator's (for the caption).
 
     No state: a publish event writes to Meshcat and nothing else. Paths under ``/loop``:
-    ``ray``, ``hit``, ``halo/<object>``.
+    ``ray``, ``hit``, ``halo/<object>`` and its ``fill``.
     """
 
     def __init__(self, meshcat, object_names, plant, period_s: float = PUBLISH_PERIOD_S):
@@ -97,13 +102,22 @@ class LoopOverlays(LeafSystem):
         meshcat.SetObject(f"{ROOT}/hit", Sphere(HIT_RADIUS_M), Rgba(1.0, 0.1, 0.0, 1.0))
         for name in self._names:
             meshcat.SetObject(self.halo_path(name), Cylinder(HALO_RADIUS_M, HALO_HEIGHT_M),
-                              Rgba(*probability_colour(0.0)))
+                              Rgba(*HALO_RGBA))
+            meshcat.SetObject(self.fill_path(name), Cylinder(HALO_RADIUS_M, HALO_HEIGHT_M),
+                              Rgba(*FILL_RGBA))
+            # Just above the grey disc, so that it is drawn over it.
+            meshcat.SetTransform(self.fill_path(name), RigidTransform([0.0, 0.0, HALO_HEIGHT_M]))
         self.DeclarePeriodicPublishEvent(period_s, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
 
     @staticmethod
     def halo_path(name: str) -> str:
         return f"{ROOT}/halo/{name}"
+
+    @staticmethod
+    def fill_path(name: str) -> str:
+        """The green fill: a child of the halo, so it moves with it."""
+        return f"{ROOT}/halo/{name}/fill"
 
     def _publish(self, context):
         t = context.get_time()
@@ -129,8 +143,8 @@ class LoopOverlays(LeafSystem):
             # Upright under the object's base, whichever way the object is turned.
             R = RotationMatrix.MakeZRotation(X_WO.rotation().ToRollPitchYaw().yaw_angle())
             m.SetTransform(self.halo_path(name), RigidTransform(R, p_base), t)
-            m.SetProperty(self.halo_path(name) + "/<object>", "color",
-                          probability_colour(p[k]), t)
+            m.SetProperty(self.fill_path(name), "visible", bool(p[k] >= SHOWN_BELOW), t)
+            m.SetProperty(self.fill_path(name) + "/<object>", "scale", fill_scale(p[k]), t)
 
 
 def caption_timeline(status, intents) -> list:
