@@ -22,6 +22,7 @@ from gaze_autonomy.loop.dwell import (
     advance_dwell,
     held_at_target,
     load_dwell_config,
+    looked_at,
     next_primitive,
     slot_names,
 )
@@ -33,15 +34,17 @@ TABLE_COLUMN = len(NAMES)
 AFFORDANCES = load_affordances()
 
 
-def run_stream(columns, valid=None, config=None, decide=lambda c, t: "reach"):
-    """Steps advance_dwell over a 60 Hz stream; returns (time, column, verb) of each firing."""
+STRICT = DwellConfig(max_gap_s=0.0, capture_deg=0.0)
+
+
+def run_stream(columns, config=STRICT, decide=lambda c, t: "reach"):
+    """Steps advance_dwell over a 60 Hz stream of looked-at columns (-1 nothing); returns
+    (time, column, verb) of each firing."""
     state, fired = DwellState(), []
-    config = config or DwellConfig()
-    valid = np.ones(len(columns), bool) if valid is None else valid
-    for k, (c, v) in enumerate(zip(columns, valid, strict=True)):
+    for k, c in enumerate(columns):
         before = state.fired_until_s
         t = k * PERIOD
-        state = advance_dwell(state, int(c), bool(v), t, lambda col, t=t: decide(col, t), config)
+        state = advance_dwell(state, int(c), t, lambda col, t=t: decide(col, t), config)
         if state.fired_until_s != before:
             fired.append((round(k * PERIOD, 4), state.fired_column, VERBS[state.fired_verb]))
     return fired
@@ -54,14 +57,18 @@ def test_a_fixation_fires_once_it_has_lasted_the_dwell_and_again_after_another()
     assert run_stream(columns) == [(1.5, 3, "reach"), (2.5, 3, "reach")]
 
 
-def test_an_invalid_sample_breaks_the_fixation_unless_the_gap_is_tolerated():
-    columns = [3] * 120
-    valid = np.ones(120, bool)
-    valid[30:36] = False  # a 0.1 s blink at 0.5 s
-    # Strict (the default): the dwell starts again after the blink, at 0.6 s, fires at 1.6 s.
-    assert run_stream(columns, valid)[0][0] == 1.6
-    # Blinks up to 0.2 s tolerated: the fixation runs through it and fires at 1.0 s.
-    assert run_stream(columns, valid, DwellConfig(max_gap_s=0.2))[0][0] == 1.0
+def test_a_short_gap_does_not_break_the_fixation_a_long_one_does():
+    blink = [3] * 30 + [-1] * 6 + [3] * 84  # a 0.1 s blink at 0.5 s
+    # Strict: the dwell starts again after the blink, at 0.6 s, and fires at 1.6 s.
+    assert run_stream(blink)[0][0] == 1.6
+    # Gaps up to 0.2 s bridged (the default): the fixation runs through it, fires at 1.0 s.
+    assert run_stream(blink, DwellConfig())[0][0] == 1.0
+    glance = [3] * 30 + [2] * 9 + [3] * 81  # a 0.15 s glance at the mug
+    assert run_stream(glance, DwellConfig())[0][:2] == (1.0, 3)
+    # 0.3 s on the mug ends the spoon's fixation; the mug's counts from when the gaze got
+    # there (0.5 s), so 1 s on the mug with the gap back on the spoon fires on the mug.
+    away = [3] * 30 + [2] * 18 + [3] * 11 + [2] * 60
+    assert run_stream(away, DwellConfig())[0][:2] == (1.5, 2)
 
 
 def test_no_fire_when_nothing_is_allowed_on_the_fixated_object():
@@ -73,6 +80,18 @@ def test_no_fire_when_nothing_is_allowed_on_the_fixated_object():
 
 def test_no_gaze_object_never_fires():
     assert run_stream([-1] * 200) == []
+    assert run_stream([-1] * 200, DwellConfig()) == []
+
+
+def test_an_object_near_the_ray_is_looked_at_before_the_one_it_hits():
+    deg = np.deg2rad
+    # The ray hits the table (column 4) 3 deg from the lid's centre: the lid is looked at.
+    goa = deg([10.0, 3.0, 20.0, 30.0, 50.0])
+    assert looked_at(4, goa, True, 4, deg(4.0)) == 1
+    assert looked_at(4, goa, True, 4, deg(2.0)) == 4  # outside the capture: what it hits
+    assert looked_at(4, goa, True, 4, 0.0) == 4
+    assert looked_at(4, goa, False, 4, deg(4.0)) == -1  # invalid: nothing
+    assert looked_at(-1, np.full(5, np.nan), True, 4, deg(4.0)) == -1
 
 
 @pytest.mark.parametrize("target,held,at,verb", [
@@ -124,7 +143,8 @@ def test_slots_put_the_target_first_and_the_table_last():
 
 
 def test_the_config_file_loads_and_bad_values_are_refused(tmp_path):
-    assert load_dwell_config() == DwellConfig(dwell_s=1.0, hold_s=0.5, max_gap_s=0.0)
+    assert load_dwell_config() == DwellConfig(dwell_s=1.0, hold_s=0.5, max_gap_s=0.2,
+                                              capture_deg=4.0)
     bad = tmp_path / "d.yaml"
     bad.write_text("dwell_s: -1\n")
     with pytest.raises(ConfigError, match="dwell_s is -1.0; expected > 0"):
@@ -163,6 +183,8 @@ def make_trigger(column, held=-1, poses=None, records=()):
     trigger = DwellTrigger(plant, NAMES, config=DwellConfig(dwell_s=1.0, hold_s=0.5))
     context = trigger.CreateDefaultContext()
     trigger.GetInputPort("gaze_object_index").FixValue(context, [float(column)])
+    # The angles put no object's centre near the ray: what it hits is looked at.
+    trigger.GetInputPort("goa").FixValue(context, np.full(len(NAMES) + 1, 0.5))
     trigger.GetInputPort("gaze_valid").FixValue(context, [1.0])
     trigger.GetInputPort("grasp_state").FixValue(context, [float(held)])
     trigger.GetInputPort("body_poses").FixValue(context, poses_value(plant, poses or apart()))
@@ -222,3 +244,12 @@ def test_the_initial_state_outputs_nothing():
     assert pair(trigger, sim) == []
     state = sim.get_context().get_discrete_state(0).value()
     assert math.isnan(DwellState.from_vector(state).since_s)
+
+
+def test_a_lid_seen_past_the_tracker_bias_is_reached():
+    # The ray hits the table behind the lid, whose centre is 3 deg from it.
+    trigger, sim = make_trigger(column=TABLE_COLUMN)
+    goa = np.deg2rad([10.0, 3.0, 20.0, 30.0, 50.0])
+    trigger.GetInputPort("goa").FixValue(sim.get_mutable_context(), goa)
+    sim.AdvanceTo(1.01)
+    assert pair(trigger, sim) == [("reach", "pitcher_lid")]

@@ -93,10 +93,11 @@ def fault_condition_name(faults: Sequence[str]) -> str:
 
 
 def parse_scenarios(text: str) -> list[str]:
-    """``all`` or a comma list of shipped scenario names."""
-    from gaze_autonomy.scene.scenario import scenario_names
+    """``all`` or a comma list of activities (each names its scenario; the shipped three are
+    called like their scenarios): the activities folder's, including ones added as YAML."""
+    from gaze_autonomy.activity_objects import activity_names
 
-    known = scenario_names()
+    known = activity_names()
     names = known if text.strip() == "all" else [s.strip() for s in text.split(",") if s.strip()]
     bad = [s for s in names if s not in known]
     if bad or not names:
@@ -158,11 +159,13 @@ def battery_jobs(scenarios: Sequence[str], seeds: Sequence[int], triggers: Seque
 
 # --- running ------------------------------------------------------------------------------------
 def run_job_with_loop(job: Job, max_time_s: float | None):
-    """The default runner: ``loop.run.run_loop`` for the job; (LoopRun, samples)."""
+    """The default runner: ``loop.run.run_loop`` for the job (its activity, trigger, operator
+    seed, faults, time cap: None is the loop's own); (LoopRun, operator samples)."""
     from gaze_autonomy.loop.run import run_loop
 
-    kwargs = {} if max_time_s is None else {"max_time_s": max_time_s}
-    return run_loop(job.scenario, job.trigger, job.seed, faults=job.faults, **kwargs)
+    outcome = run_loop(job.scenario, job.trigger, job.seed, faults=job.faults,
+                       max_time_s=max_time_s)
+    return outcome.run, outcome.samples
 
 
 def run_path(out_dir: Path, job: Job) -> Path:

@@ -1,6 +1,11 @@
 """The dwell trigger: a fixation held on one object for ``dwell_s`` triggers the next allowable
 primitive on it — the gaze interface common in assistive robots, the battery's baseline.
 
+What is looked at (:func:`looked_at`): the object whose centre is within ``capture_deg`` (4°)
+of the gaze ray, the nearest, else the object (or table) the ray hits — each object's area of
+interest grown by the tracker's error, as gaze-selection interfaces do; a fixation survives
+the gaze leaving for up to ``max_gap_s`` (0.2 s: blinks, flicker) (:func:`advance_dwell`).
+
 What "the next allowable primitive" is comes from what the gripper holds (``grasp.state``) and
 the affordance table (``autonomy/config/affordances.yaml``), by :func:`next_primitive`:
 
@@ -53,16 +58,18 @@ class DwellConfig:
 
     dwell_s: float = 1.0
     hold_s: float = 0.5
-    max_gap_s: float = 0.0
+    max_gap_s: float = 0.2
+    capture_deg: float = 4.0
 
     def validate(self, source: str = "<config>") -> None:
         for key in ("dwell_s", "hold_s"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"dwell config '{source}': {key} is {getattr(self, key)}; "
                                   "expected > 0")
-        if not self.max_gap_s >= 0:
-            raise ConfigError(f"dwell config '{source}': max_gap_s is {self.max_gap_s}; "
-                              "expected >= 0")
+        for key in ("max_gap_s", "capture_deg"):
+            if not getattr(self, key) >= 0:
+                raise ConfigError(f"dwell config '{source}': {key} is {getattr(self, key)}; "
+                                  "expected >= 0")
 
 
 def load_dwell_config(path: str | Path = DEFAULT_DWELL_CONFIG) -> DwellConfig:
@@ -78,52 +85,76 @@ class DwellState:
     """The fixation being timed and the pair fired last.
 
     ``column``: the object fixated (target column: objects in order, then the table; -1 none);
-    ``since_s``: when its dwell began (the fixation's start, or the last firing on it);
-    ``last_valid_s``: the last valid sample on it; ``fired_column``/``fired_verb`` (VERBS
-    index) the pair fired last, held on the output until ``fired_until_s``.
+    ``since_s``: when its dwell began (the gaze's arrival on it, or the last firing on it);
+    ``last_on_s``: the last sample on it; ``pending_column`` / ``pending_since_s``: where the
+    gaze is while away from it (for at most ``max_gap_s``), and since when;
+    ``fired_column`` / ``fired_verb`` (VERBS index): the pair fired last, held on the output
+    until ``fired_until_s``.
     """
 
     column: int = -1
     since_s: float = math.nan
-    last_valid_s: float = math.nan
+    last_on_s: float = math.nan
+    pending_column: int = -1
+    pending_since_s: float = math.nan
     fired_column: int = -1
     fired_verb: int = -1
     fired_until_s: float = -math.inf
 
     def as_vector(self) -> np.ndarray:
-        return np.array([self.column, self.since_s, self.last_valid_s, self.fired_column,
-                         self.fired_verb, self.fired_until_s], dtype=float)
+        return np.array([self.column, self.since_s, self.last_on_s, self.pending_column,
+                         self.pending_since_s, self.fired_column, self.fired_verb,
+                         self.fired_until_s], dtype=float)
 
     @classmethod
     def from_vector(cls, x) -> "DwellState":
-        return cls(int(x[0]), float(x[1]), float(x[2]), int(x[3]), int(x[4]), float(x[5]))
+        return cls(int(x[0]), float(x[1]), float(x[2]), int(x[3]), float(x[4]), int(x[5]),
+                   int(x[6]), float(x[7]))
 
 
-def advance_dwell(state: DwellState, column: int, valid: bool, t_s: float,
+def looked_at(index: int, goa_rad, valid: bool, n_objects: int, capture_rad: float) -> int:
+    """The column a sample looks at: the object whose centre is nearest the ray when within
+    ``capture_rad`` of it (a small lid seen past a 1-2° tracker bias hits the table behind it),
+    else the object (or table) the ray hits; -1 when invalid or nothing."""
+    if not valid:
+        return -1
+    goa = np.asarray(goa_rad, dtype=float)[:n_objects]
+    if capture_rad > 0 and np.isfinite(goa).any():
+        j = int(np.nanargmin(goa))
+        if goa[j] <= capture_rad:
+            return j
+    return int(index)
+
+
+def advance_dwell(state: DwellState, column: int, t_s: float,
                   decide: Callable[[int], str | None], config: DwellConfig) -> DwellState:
-    """The state after one gaze sample: ``column`` the gaze object's column (-1 none),
-    ``valid`` the sample's validity, ``decide(column)`` the verb allowed on it now (or None).
+    """The state after one gaze sample looking at ``column`` (-1 nothing, an invalid sample;
+    see :func:`looked_at`); ``decide(column)`` is the verb allowed on it now, or None.
 
-    A fixation is a run of valid samples on one column; invalid samples up to
-    ``config.max_gap_s`` after the last valid one leave it running. Once it has lasted
-    ``dwell_s`` and ``decide`` allows a verb, that pair fires (held for ``hold_s``) and the
-    dwell restarts, so a fixation that goes on fires again only after another ``dwell_s``.
+    A fixation on an object lasts while the gaze stays on it; it may leave (to another
+    object, to nothing, in a blink) for up to ``config.max_gap_s`` and come back. Gone for
+    longer, the fixation ends, and one on where the gaze is now began when it got there.
+    Once a fixation has lasted ``dwell_s`` and ``decide`` allows a verb, that pair fires
+    (held for ``hold_s``) and the dwell restarts: a fixation that goes on fires again only
+    after another ``dwell_s``.
     """
     eps = 1e-9
-    looking = valid and column >= 0
-    if looking:
-        if column != state.column:
-            state = DwellState(column, t_s, t_s, state.fired_column, state.fired_verb,
-                               state.fired_until_s)
-        else:
-            state = replace(state, last_valid_s=t_s)
-    elif state.column >= 0 and not t_s - state.last_valid_s <= config.max_gap_s + eps:
-        state = replace(state, column=-1, since_s=math.nan, last_valid_s=math.nan)
-    if looking and t_s - state.since_s >= config.dwell_s - eps:
+    if column >= 0 and column == state.column:
+        state = replace(state, last_on_s=t_s, pending_column=-1, pending_since_s=math.nan)
+    elif state.column >= 0 and t_s - state.last_on_s <= config.max_gap_s + eps:
+        if column != state.pending_column:
+            state = replace(state, pending_column=column, pending_since_s=t_s)
+    else:
+        arrived = (state.pending_since_s if column >= 0 and column == state.pending_column
+                   else t_s)
+        state = replace(state, column=column, since_s=arrived if column >= 0 else math.nan,
+                        last_on_s=t_s if column >= 0 else math.nan, pending_column=-1,
+                        pending_since_s=math.nan)
+    if column >= 0 and column == state.column and t_s - state.since_s >= config.dwell_s - eps:
         verb = decide(column)
         if verb is not None:
             state = replace(state, since_s=t_s, fired_column=column,
-                             fired_verb=VERBS.index(verb), fired_until_s=t_s + config.hold_s)
+                            fired_verb=VERBS.index(verb), fired_until_s=t_s + config.hold_s)
     return state
 
 
@@ -182,6 +213,8 @@ class DwellTrigger(LeafSystem):
     Input ports:
         gaze_object_index (1): the GazeObjectSensor's column of the gaze object (objects in
             ``object_names`` order, then the table), -1 for none.
+        goa (n + 1): the sensor's gaze object angles (rad; NaN when invalid): an object whose
+            centre is within ``capture_deg`` of the ray is looked at (:func:`looked_at`).
         gaze_valid (1): the sensor's validity of this sample (> 0.5 valid).
         grasp_state (1): the station's ``grasp.state``: the held object's index, or -1.
         body_poses (abstract): the station plant's body poses (for a lid on its seat).
@@ -213,6 +246,7 @@ class DwellTrigger(LeafSystem):
                                  "be bodies of the station's plant")
             self._bodies.append(int(plant.GetBodyByName(name).index()))
         self._column = self.DeclareVectorInputPort("gaze_object_index", 1)
+        self._goa = self.DeclareVectorInputPort("goa", len(self._columns))
         self._valid = self.DeclareVectorInputPort("gaze_valid", 1)
         self._grasp = self.DeclareVectorInputPort("grasp_state", 1)
         self._poses = self.DeclareAbstractInputPort(
@@ -259,12 +293,13 @@ class DwellTrigger(LeafSystem):
 
     def _sample(self, context, discrete_state) -> None:
         state = DwellState.from_vector(context.get_discrete_state(self._state).value())
-        column = int(round(self._column.Eval(context)[0]))
-        if column >= len(self._columns):
-            raise SceneError(f"dwell trigger: gaze_object_index {column} is not a column; "
+        index = int(round(self._column.Eval(context)[0]))
+        if index >= len(self._columns):
+            raise SceneError(f"dwell trigger: gaze_object_index {index} is not a column; "
                              f"columns: {allowed(self._columns)}")
-        valid = self._valid.Eval(context)[0] > 0.5
-        new = advance_dwell(state, column, valid, context.get_time(), self._decider(context),
+        column = looked_at(index, self._goa.Eval(context), self._valid.Eval(context)[0] > 0.5,
+                           len(self._names), math.radians(self._config.capture_deg))
+        new = advance_dwell(state, column, context.get_time(), self._decider(context),
                             self._config)
         discrete_state.set_value(self._state, new.as_vector())
 
@@ -300,7 +335,7 @@ def build_dwell_trigger(builder, parts):
     from gaze_autonomy.loop.diagram import TriggerPorts
 
     trigger = builder.AddNamedSystem("dwell_trigger", DwellTrigger.for_station(parts.handles))
-    for name in ("gaze_object_index", "gaze_valid"):
+    for name in ("gaze_object_index", "goa", "gaze_valid"):
         builder.Connect(parts.sensor.GetOutputPort(name), trigger.GetInputPort(name))
     builder.Connect(parts.station.GetOutputPort("grasp.state"), trigger.GetInputPort("grasp_state"))
     builder.Connect(parts.station.GetOutputPort("body_poses"), trigger.GetInputPort("body_poses"))
