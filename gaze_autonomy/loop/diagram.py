@@ -276,6 +276,11 @@ def _add_executor(builder, parts: LoopParts, config, safety_config) -> None:
         builder.Connect(executor.GetOutputPort("current_primitive"),
                         proposal.GetInputPort("current_primitive"))
         builder.Connect(proposal.GetOutputPort("proposal"), op.GetInputPort("proposal"))
+    # A trigger that reads the executor's records (the dwell trigger: is the held object at
+    # the target already?) gets them here: the executor is added after the trigger.
+    system = ports.system
+    if system is not None and system.HasInputPort("records"):
+        builder.Connect(executor.GetOutputPort("records"), system.GetInputPort("records"))
     parts.executor = executor
     parts.executor_config = config
 
