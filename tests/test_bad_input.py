@@ -544,6 +544,17 @@ COMMAND_CASES = [
     ("operator-stats --out {new}.json --activities make_tea", ["make_tea"]),
     ("operator-stats --out {new}.json --duration nan", ["duration"]),
     ("operator-stats --out {new}.json --corpus {missing}", ["{missing}"]),
+    # loop-eval refuses every option before its first run (each takes many minutes).
+    ("loop-eval --out {file}", ["{file}"]),
+    ("loop-eval --out {under_file}", ["{file}"]),
+    ("loop-eval --out {ro}/b", ["{ro}"]),
+    ("loop-eval --out {new} --seeds 0", ["--seeds"]),
+    ("loop-eval --out {new} --processes 0", ["--processes"]),
+    ("loop-eval --out {new} --max-time-s nan", ["--max-time-s"]),
+    ("loop-eval --out {new} --scenarios make_tea", ["make_tea"]),
+    ("loop-eval --out {new} --triggers gaze", ["gaze"]),
+    ("loop-eval --out {new} --faults fog", ["fog"]),
+    ("loop-eval --out {new} --corpus {missing}", ["{missing}"]),
     ("evaluate --data {missing} --out {new}", ["{missing}"]),
     ("evaluate --data {file} --out {new}", ["{file}"]),
     # predict looks for its model first (none is bundled yet), so each names a --model.

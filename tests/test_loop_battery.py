@@ -215,6 +215,9 @@ def test_the_report_sets_the_operator_eye_movements_beside_the_corpus(tmp_path, 
     assert (out / "corpus_eye_movements.json").is_file()
     row = next(line for line in report.splitlines() if line.startswith("| valid_fraction |"))
     assert not math.isnan(float(row.split("|")[3]))  # the corpus's figure is there
+    # The figures are kept in loop.json too (the samples need not be kept).
+    eye = json.loads((out / "loop.json").read_text())["eye_movements"]
+    assert eye["runs"] == 2 and eye["beside"]["valid_fraction"]["corpus"] > 0.5
 
 
 def test_bad_options_are_refused_before_any_run(tmp_path, capsys):

@@ -258,7 +258,7 @@ def run_battery(out_dir: Path, jobs: Sequence[Job], processes: int = 1,
 def write_summary(out_dir: Path, jobs: Sequence[Job], max_time_s: float | None = None,
                   corpus_dir: Path | None = None, command: str = "") -> dict:
     """``loop.json`` and the report from the finished runs of ``jobs`` on disk."""
-    from gaze_autonomy.loop.report import write_report
+    from gaze_autonomy.loop.report import eye_movements, write_report
 
     out_dir = Path(out_dir)
     runs, missing, errors = [], [], []
@@ -276,9 +276,24 @@ def write_summary(out_dir: Path, jobs: Sequence[Job], max_time_s: float | None =
     summary["errors"] = errors
     summary["max_time_s"] = max_time_s
     summary["command"] = command
-    write_report(out_dir, summary, runs, corpus_dir)
+    summary["eye_movements"] = eye_movements(out_dir, summary["runs"], corpus_dir)
+    write_report(out_dir, summary)
+    summary = _jsonable(summary)
     write_text_atomic(out_dir / LOOP_JSON, json.dumps(summary, indent=1, allow_nan=False))
     return summary
+
+
+def _jsonable(value):
+    """Plain JSON values: numpy scalars as Python ones, NaN and infinities as None."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, str):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 # --- aggregation (pure) -------------------------------------------------------------------------

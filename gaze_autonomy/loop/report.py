@@ -220,34 +220,42 @@ def corpus_figures(out_dir: Path, corpus_dir: Path) -> dict:
     return figures
 
 
-def eye_movement_section(out_dir: Path, entries: list[dict], corpus_dir: Path | None) -> list:
-    lines = ["## The operator's eye movements in the runs beside the corpus's", ""]
-    runs = load_samples(out_dir, entries)
+def eye_movements(out_dir: Path, entries: list[dict], corpus_dir: Path | None) -> dict | None:
+    """The operator's eye-movement figures over the clean runs' saved samples, the corpus's
+    (when ``corpus_dir`` is given) and the two side by side; None when no run saved samples.
+    Kept in ``loop.json`` so the figures outlive the samples."""
     required = ("t_s", "uv_px", "confidence", "intent", "truth")
-    runs = [r for r in runs if all(hasattr(r, k) for k in required)]
+    runs = [r for r in load_samples(out_dir, entries) if all(hasattr(r, k) for k in required)]
     if not runs:
-        return lines + ["No run saved its operator samples yet.", ""]
+        return None
     from gaze_autonomy.evaluation.operator_stats import (
         operator_beside_corpus,
         operator_eye_movements,
     )
 
     operator = operator_eye_movements(runs)
-    if corpus_dir is None:
-        corpus = {k: None for k in operator}
+    corpus = corpus_figures(out_dir, corpus_dir) if corpus_dir is not None else None
+    return {"runs": len(runs), "corpus_dir": str(corpus_dir) if corpus_dir else None,
+            "operator": operator, "corpus": corpus,
+            "beside": operator_beside_corpus(operator, corpus or {k: None for k in operator})}
+
+
+def eye_movement_section(eye: dict | None) -> list:
+    lines = ["## The operator's eye movements in the runs beside the corpus's", ""]
+    if eye is None:
+        return lines + ["No run saved its operator samples yet.", ""]
+    if eye["corpus"] is None:
         lines.append("No corpus given (`--corpus DIR`): the operator's figures alone.")
     else:
-        corpus = corpus_figures(out_dir, corpus_dir)
-        lines.append(f"Same I-VT detector as `gaze-autonomy stats`; operator: {len(runs)} clean "
-                     f"runs' 60 Hz samples; corpus: `{corpus_dir}` ({corpus.get('runs')} "
-                     "recordings).")
-    table = operator_beside_corpus(operator, corpus)
+        lines.append(f"Same I-VT detector as `gaze-autonomy stats`; operator: {eye['runs']} "
+                     f"clean runs' 60 Hz samples; corpus: `{eye['corpus_dir']}` "
+                     f"({eye['corpus'].get('runs')} recordings).")
     lines += ["", "| figure | operator (loop) | corpus |", "|---|---|---|"]
-    for name, v in table.items():
+    for name, v in eye["beside"].items():
         cells = [_num(x, 3) if isinstance(x, float) else ("—" if x is None else str(x))
                  for x in v.values()]
         lines.append(f"| {name} | {cells[0]} | {cells[1]} |")
-    lead = operator["gaze_lead_s"]
+    lead = eye["operator"]["gaze_lead_s"]
     lines += ["", f"Gaze lead before each intended primitive (go time − first landing after its "
                   f"onset): n = {lead['n']}, median {_num(lead['median'], 3)} s (the corpus's "
                   "modelled lead: 0.56 s on average across subjects, `human/subjects.py`).", ""]
@@ -255,8 +263,9 @@ def eye_movement_section(out_dir: Path, entries: list[dict], corpus_dir: Path | 
 
 
 # --- the report ---------------------------------------------------------------------------------
-def write_report(out_dir: Path, summary: dict, runs, corpus_dir: Path | None = None) -> Path:
-    """``report.md`` and its PNGs in ``out_dir`` from a battery summary; returns its path."""
+def write_report(out_dir: Path, summary: dict) -> Path:
+    """``report.md`` and its PNGs in ``out_dir`` from a battery summary (with its
+    ``eye_movements``, :func:`eye_movements`); returns its path."""
     out_dir = Path(out_dir)
     entries = summary["runs"]
     lines = ["# Closed-loop battery", ""]
@@ -290,7 +299,7 @@ def write_report(out_dir: Path, summary: dict, runs, corpus_dir: Path | None = N
         lines += [f"### {condition}", ""] + figures_table(block) + [""]
     if len(summary["by_fault"]) > 1:
         lines += [f"![faults]({plot_faults(summary, out_dir / FIG_FAULTS).name})", ""]
-    lines += eye_movement_section(out_dir, entries, corpus_dir)
+    lines += eye_movement_section(summary.get("eye_movements"))
     lines += ["## Runs", "", "| run | completed | success | time s | primitives | triggers "
               "(wrong, idle) | vetoes | safety | wall s |", "|---|---|---|---|---|---|---|---|---|"]
     for e in entries:
