@@ -537,6 +537,8 @@ COMMAND_CASES = [
     ("train --data {rec} --out {new} --window 0", ["window"]),
     ("train --data {rec} --out {new} --lr nan", ["lr"]),
     ("train --data {rec} --out {new} --features nonsense", ["nonsense"]),
+    ("train --data {rec} --out {new} --gaze-cone-deg nan", ["gaze_cone_deg"]),
+    ("train --data {rec} --out {new} --gaze-cone-deg 50", ["gaze_cone_deg"]),
     ("operator-stats --out {folder}", ["{folder}"]),
     ("operator-stats --out {under_file}", ["{file}"]),
     ("operator-stats --out {ro}/o.json", ["{ro}"]),

@@ -77,3 +77,26 @@ def test_dominant_hand_features_empty_the_other_hand_s_block(tiny_corpus, trials
     assert "hands" not in CONFIG.to_json()  # both hands: the keys of every earlier card
     with pytest.raises(Exception, match="hands is 'left'; expected one of both, dominant"):
         FeatureConfig(hands="left")
+
+
+def test_a_gaze_cone_moves_table_and_missed_samples_onto_objects(tiny_corpus, trials):
+    """gaze_cone_deg: the exact ray's object hits stay; some table hits become objects."""
+    coned = FeatureConfig(gaze_cone_deg=1.5)
+    one = load_trials(tiny_corpus, "powdered_drink", coned, subjects=[trials[0].subject])
+    exact = [t for t in trials if t.subject == trials[0].subject]
+    gained = 0
+    for a, b in zip(one, exact, strict=True):
+        # Each step's gaze object as a channel column (objects 0..n-1, the support n), -1: none.
+        go_a, go_b = (np.where(t.channels[:, :, 0].any(axis=1), t.channels[:, :, 0].argmax(axis=1),
+                               -1) for t in (a, b))
+        n = len(b.objects)
+        on_object = (go_b >= 0) & (go_b < n)
+        np.testing.assert_array_equal(go_a[on_object], go_b[on_object])
+        gained += int(((go_a >= 0) & (go_a < n) & ~on_object).sum())
+    assert gained > 0
+    assert coned.gaze_config().cone_half_angle_deg == 1.5
+    assert FeatureConfig.from_json(coned.to_json()) == coned
+    assert "gaze_cone_deg" not in CONFIG.to_json()  # the exact ray: every earlier card's keys
+    for bad in (-1.0, 45.0, float("nan"), "1"):
+        with pytest.raises(Exception, match="gaze_cone_deg is .*; expected a number of degrees"):
+            FeatureConfig(gaze_cone_deg=bad)

@@ -25,6 +25,15 @@ fills the dominant hand's block, so a model trained with ``hands="dominant"`` se
 what it sees in the loop. A card written before this field existed has no ``hands`` key and
 means "both"; ``to_json`` writes the key only for "dominant", so the keys of models and
 evaluation folds trained with both hands are unchanged.
+
+``gaze_cone_deg``: the gaze object's angular tolerance (``GazeConfig.cone_half_angle_deg``):
+where the exact ray meets the support surface or nothing, an object within this cone of it is
+the gaze object (0, the default, is the paper's definition: the exact ray). The paper's hit
+test ran on scanned point clouds, more tolerant than an exact ray on exact meshes, and a
+1–1.5° tracker bias puts the ray on the table behind thin and small objects
+(docs/studies/recognition_gap, finding 4); a model trained with a cone must be run with the
+same cone, so it is part of the input's definition and of the card. Like ``hands``, the key is
+written only when it is not the default, so earlier cards and fold keys are unchanged.
 """
 
 from dataclasses import asdict, dataclass, field
@@ -55,6 +64,8 @@ class FeatureConfig:
     min_valid_fraction: float = 0.5
     # "both" hands' objects, or the "dominant" hand's alone (module docstring).
     hands: str = "both"
+    # The gaze object's angular tolerance in degrees (module docstring); 0: the exact ray.
+    gaze_cone_deg: float = 0.0
     channels: tuple[str, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -90,6 +101,12 @@ class FeatureConfig:
         if self.hands not in HAND_MODES:
             raise ConfigError(
                 f"feature config hands is {self.hands!r}; expected one of {allowed(HAND_MODES)}"
+            )
+        cone = self.gaze_cone_deg
+        if (not isinstance(cone, int | float) or isinstance(cone, bool)
+                or not 0.0 <= cone < 45.0):
+            raise ConfigError(
+                f"feature config gaze_cone_deg is {cone!r}; expected a number of degrees in [0, 45)"
             )
         fraction = self.min_valid_fraction
         if (not isinstance(fraction, int | float) or isinstance(fraction, bool)
@@ -129,7 +146,24 @@ class FeatureConfig:
         d["features"] = list(self.features)
         if self.hands == "both":
             d.pop("hands")  # the paper's, and every card's before the field (module docstring)
+        if self.gaze_cone_deg == 0.0:
+            d.pop("gaze_cone_deg")  # the paper's exact ray, and every card's before the field
         return d
+
+    def gaze_config(self, base=None):
+        """The gaze pipeline's config for this input: ``base`` (default ``GazeConfig()``) with
+        this config's cone. A ``base`` with another non-zero cone is a ConfigError."""
+        from dataclasses import replace
+
+        from gaze_autonomy.gaze.gaze_table import GazeConfig
+
+        base = base or GazeConfig()
+        if base.cone_half_angle_deg not in (0.0, self.gaze_cone_deg):
+            raise ConfigError(
+                f"gaze config cone_half_angle_deg {base.cone_half_angle_deg} differs from the "
+                f"feature config's gaze_cone_deg {self.gaze_cone_deg}: one cone for one input"
+            )
+        return replace(base, cone_half_angle_deg=float(self.gaze_cone_deg))
 
     @classmethod
     def from_json(cls, d: dict, where: str = "feature config") -> "FeatureConfig":
@@ -137,11 +171,14 @@ class FeatureConfig:
                  "min_valid_fraction"}
         # Every key: a card written by this version has them all, and a missing one would
         # quietly become its default, a model read with other features than it was trained on.
-        # The one exception is ``hands``, absent exactly when "both" (module docstring).
-        if not isinstance(d, dict) or set(d) not in (known, known | {"hands"}):
+        # The exceptions are ``hands``, absent exactly when "both", and ``gaze_cone_deg``,
+        # absent exactly when 0 (module docstring).
+        optional = {"hands", "gaze_cone_deg"}
+        if not isinstance(d, dict) or not known <= set(d) <= known | optional:
             raise ConfigError(
                 f"{where}: expected exactly the keys {allowed(known)} (and 'hands' for a "
-                f"model of the dominant hand alone); got {d!r}"
+                f"model of the dominant hand alone, 'gaze_cone_deg' for one with a gaze "
+                f"cone); got {d!r}"
             )
         try:
             return cls(**d)

@@ -114,7 +114,7 @@ def trial_features(
 ) -> TrialFeatures:
     """Features and labels of one recording of ``activity`` (module docstring)."""
     config = config or FeatureConfig()
-    gaze_config = gaze_config or GazeConfig()
+    gaze_config = config.gaze_config(gaze_config)
     where = str(folder) if folder else f"recording {recording.meta.subject}"
     targets = targets_from_recording(recording, folder)
     table = compute_gaze_table(recording, gaze_config, base_dir=folder, targets=targets)
@@ -251,7 +251,7 @@ def load_trials(
     from tqdm import tqdm
 
     feature_config = feature_config or FeatureConfig()
-    gaze_config = gaze_config or GazeConfig()
+    gaze_config = feature_config.gaze_config(gaze_config)
     specs = activities.split(",") if isinstance(activities, str) else list(activities)
     by_name = {a.name: a for a in (activity_objects(s) for s in specs)}
     folders = trial_folders(data_dir)

@@ -86,6 +86,7 @@ class LoopParts:
     recogniser: object = None  # ActionPrimitiveRecogniser (recogniser trigger, or watching)
     recogniser_adapter: RecogniserToExecutor = None
     model_dir: Path | None = None
+    trained: object = None  # recognition.training.TrainedRecogniser (loaded before the gaze)
     faults: tuple = ()
     overlays: object = None
     executor_config: object = None  # autonomy.config.ExecutorConfig
@@ -111,12 +112,9 @@ def _recogniser_trigger(builder, parts: LoopParts) -> TriggerPorts:
 
 def _add_recogniser(builder, parts: LoopParts) -> RecogniserToExecutor:
     """Features + recogniser + the adapter to the executor's slots (returns the adapter)."""
-    from gaze_autonomy.recognition.predict import default_loop_model_dir
     from gaze_autonomy.recognition.systems import ActionPrimitiveRecogniser
-    from gaze_autonomy.recognition.training import load_run
 
-    parts.model_dir = Path(parts.model_dir) if parts.model_dir else default_loop_model_dir()
-    trained = load_run(parts.model_dir)
+    trained = parts.trained
     extractor = builder.AddNamedSystem("features", FeatureExtractor(
         parts.activity.objects, parts.sensor_columns, trained.feature_config))
     recogniser = builder.AddNamedSystem("recogniser", ActionPrimitiveRecogniser(trained))
@@ -195,6 +193,13 @@ def build_loop_diagram(activity, trigger: str = "recogniser", seed: int = 0,
     builder.Connect(station.GetOutputPort("body_poses"), operator.GetInputPort("body_poses"))
     builder.Connect(station.GetOutputPort("grasp.state"), operator.GetInputPort("grasp_state"))
 
+    if trigger == "recogniser" or watch_recogniser:
+        # Loaded first: the gaze sensor takes the model's gaze cone (its input's definition).
+        from gaze_autonomy.recognition.predict import default_loop_model_dir
+        from gaze_autonomy.recognition.training import load_run
+
+        parts.model_dir = Path(model_dir) if model_dir else default_loop_model_dir()
+        parts.trained = load_run(parts.model_dir)
     _add_gaze(builder, parts)
     parts.hand_objects = builder.AddNamedSystem("hand_objects", GripperHandObjects(
         handles.object_names, act.objects, operator.setup.subject.dominant_hand))
@@ -223,7 +228,11 @@ def _add_gaze(builder, parts: LoopParts) -> None:
     parts.sensor_columns = targets.column_names
     parts.rays = builder.AddNamedSystem("gaze_rays", GazeRayReconstructor(
         op.setup.camera, op.setup.head_T_camera, offset_s=GAZE_READOUT_OFFSET_S))
-    parts.sensor = builder.AddNamedSystem("gaze_sensor", GazeObjectSensor(handles.plant, targets))
+    # The recogniser's gaze object is the one its model was trained with (the card's cone);
+    # the other triggers read the exact ray (the dwell trigger has its own capture angle).
+    gaze_config = parts.trained.feature_config.gaze_config() if parts.trained else None
+    parts.sensor = builder.AddNamedSystem("gaze_sensor", GazeObjectSensor(
+        handles.plant, targets, gaze_config))
     gaze = {name: op.GetOutputPort(name) for name in GAZE_PORTS}
     if parts.faults:
         gaze = _resolve(FAULT_BUILDER, "tracker faults")(builder, parts, parts.faults, gaze)

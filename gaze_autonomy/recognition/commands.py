@@ -11,7 +11,8 @@ def _train_command(args) -> str:
              str(args.epochs), "--seed", str(args.seed)]
     for flag, value, default in (("--lr", args.lr, 1e-3), ("--threads", args.threads, 1),
                                  ("--stride", args.stride, 1), ("--subjects", args.subjects, None),
-                                 ("--hands", args.hands, "both")):
+                                 ("--hands", args.hands, "both"),
+                                 ("--gaze-cone-deg", args.gaze_cone_deg, 0.0)):
         if value != default:
             words += [flag, str(value)]
     return shlex.join(words + ["--out", args.out])
@@ -25,7 +26,8 @@ def _cmd_train(args) -> int:
     check_output_dir(Path(args.out), "--out")  # before the training, not after it
 
     feature_config = FeatureConfig(features=parse_features(args.features),
-                                   window_steps=args.window, hands=args.hands)
+                                   window_steps=args.window, hands=args.hands,
+                                   gaze_cone_deg=args.gaze_cone_deg)
     train_config = TrainConfig(epochs=args.epochs, seed=args.seed, lr=args.lr,
                                threads=args.threads, window_stride=args.stride)
     subjects = args.subjects.split(",") if args.subjects else None
@@ -81,6 +83,11 @@ def register(subparsers) -> None:
     p.add_argument("--hands", default="both", choices=("both", "dominant"),
                    help="hand objects of both hands (default, the paper's) or the dominant "
                         "hand's alone (the closed loop's: the gripper is the only acting hand)")
+    p.add_argument("--gaze-cone-deg", type=float, default=0.0,
+                   help="the gaze object's angular tolerance in degrees: where the exact ray "
+                        "meets the table or nothing, an object within this cone is the gaze "
+                        "object (default 0: the paper's exact ray); kept in the card and used "
+                        "wherever the model runs")
     p.add_argument("--cache", help="folder for cached per-trial features")
     p.add_argument("--out", required=True, help="run folder to write")
     p.set_defaults(func=_cmd_train)

@@ -56,7 +56,7 @@ def build_pipeline(
     gaze_config: GazeConfig | None = None,
 ) -> RecognitionPipeline:
     """The diagram of the whole online pipeline over ``recording`` (module docstring)."""
-    gaze_config = gaze_config or GazeConfig()
+    gaze_config = trained.feature_config.gaze_config(gaze_config)
     targets = targets_from_recording(recording, folder)
     period_s = 1.0 / float(recording.meta.gaze_rate_hz)
     meshes = [targets.meshes[targets.names.index(name)] for name in activity.objects]
