@@ -556,6 +556,8 @@ COMMAND_CASES = [
     ("loop-eval --out {new} --scenarios make_tea", ["make_tea"]),
     ("loop-eval --out {new} --triggers gaze", ["gaze"]),
     ("loop-eval --out {new} --faults fog", ["fog"]),
+    ("loop-eval --out {new} --model {missing}", ["{missing}"]),
+    ("loop-eval --out {new} --model {folder}", ["{folder}"]),
     ("loop-eval --out {new} --corpus {missing}", ["{missing}"]),
     ("evaluate --data {missing} --out {new}", ["{missing}"]),
     ("evaluate --data {file} --out {new}", ["{file}"]),

@@ -231,3 +231,35 @@ def test_bad_options_are_refused_before_any_run(tmp_path, capsys):
     assert fake.calls == [] and not (tmp_path / "x").exists()
     assert cli.main(["loop-eval", "--out", str(tmp_path / "y"), "--faults", "fog"]) == 2
     assert "fog" in capsys.readouterr().err
+
+
+def test_the_recogniser_s_model_is_part_of_a_finished_run(tmp_path):
+    """--model: the recogniser's runs go to the runner with it and name it; a battery asked
+    with another model runs them again (the other triggers' runs stay)."""
+    from gaze_autonomy.recognition.predict import default_loop_model_dir
+
+    class ModelLoop(FakeLoop):
+        def __call__(self, job, max_time_s, model_dir=None):
+            r, samples = super().__call__(job, max_time_s)
+            if job.trigger == "recogniser":
+                r.model = str(model_dir or default_loop_model_dir())
+            self.models = getattr(self, "models", []) + [model_dir]
+            return r, samples
+
+    out, other = tmp_path / "battery", tmp_path / "elsewhere"
+    first = ModelLoop()
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=first,
+              progress=False)
+    assert first.calls == ["powdered_drink__seed0__intent__none",
+                           "powdered_drink__seed0__recogniser__none"]
+    assert first.models == [None, None]
+    from gaze_autonomy.loop.battery import run_battery
+
+    again = ModelLoop()
+    jobs = [Job("powdered_drink", 0, "intent"), Job("powdered_drink", 0, "recogniser")]
+    run_battery(out, jobs, runner=again, progress=False, model_dir=other)
+    assert again.calls == ["powdered_drink__seed0__recogniser__none"]
+    assert again.models == [other]
+    same = ModelLoop()
+    run_battery(out, jobs, runner=same, progress=False, model_dir=other)
+    assert same.calls == []

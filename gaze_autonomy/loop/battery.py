@@ -158,12 +158,14 @@ def battery_jobs(scenarios: Sequence[str], seeds: Sequence[int], triggers: Seque
 
 
 # --- running ------------------------------------------------------------------------------------
-def run_job_with_loop(job: Job, max_time_s: float | None):
+def run_job_with_loop(job: Job, max_time_s: float | None, model_dir: Path | None = None):
     """The default runner: ``loop.run.run_loop`` for the job (its activity, trigger, operator
-    seed, faults, time cap: None is the loop's own); (LoopRun, operator samples)."""
+    seed, faults, time cap: None is the loop's own; the recogniser's run folder, None: the
+    loop's default model); (LoopRun, operator samples)."""
     from gaze_autonomy.loop.run import run_loop
 
     outcome = run_loop(job.scenario, job.trigger, job.seed, faults=job.faults,
+                       model_dir=model_dir if job.trigger == "recogniser" else None,
                        max_time_s=max_time_s)
     return outcome.run, outcome.samples
 
@@ -172,9 +174,16 @@ def run_path(out_dir: Path, job: Job) -> Path:
     return Path(out_dir) / RUNS_DIR / f"{job.key}.json"
 
 
-def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None) -> LoopRun | None:
-    """The job's run on disk if it is there, readable, of this job and this time cap; else
-    None (it is to be run)."""
+def _model_of(model_dir: Path | None) -> Path:
+    from gaze_autonomy.recognition.predict import default_loop_model_dir
+
+    return Path(model_dir or default_loop_model_dir()).resolve()
+
+
+def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None,
+                      model_dir: Path | None = None) -> LoopRun | None:
+    """The job's run on disk if it is there, readable, of this job, this time cap and (a
+    recogniser run that names its model) this model; else None (it is to be run)."""
     path = run_path(out_dir, job)
     if not path.is_file():
         return None
@@ -187,6 +196,9 @@ def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None) -> Loop
     if spec != (job.scenario, job.seed, job.trigger, job.faults):
         return None
     if d.get("battery", {}).get("max_time_s") != max_time_s:
+        return None
+    if job.trigger == "recogniser" and run.model and Path(run.model).resolve() != _model_of(
+            model_dir):
         return None
     return run
 
@@ -227,13 +239,18 @@ def execute_job(job: Job, out_dir: Path, max_time_s: float | None,
 def run_battery(out_dir: Path, jobs: Sequence[Job], processes: int = 1,
                 max_time_s: float | None = None, runner: Callable = run_job_with_loop,
                 progress: bool = True, corpus_dir: Path | None = None,
-                command: str = "") -> dict:
+                command: str = "", model_dir: Path | None = None) -> dict:
     """Runs the jobs not yet on disk (``processes`` at a time, spawned workers), then writes
-    ``loop.json`` and the report from every finished run of ``jobs``; returns the summary."""
+    ``loop.json`` and the report from every finished run of ``jobs``; returns the summary.
+    ``model_dir``: the recogniser trigger's run folder (None: the loop's default)."""
+    import functools
+
     from tqdm import tqdm
 
     out_dir = check_output_dir(Path(out_dir), "--out")
-    pending = [j for j in jobs if load_finished_run(out_dir, j, max_time_s) is None]
+    if model_dir is not None:
+        runner = functools.partial(runner, model_dir=Path(model_dir))
+    pending = [j for j in jobs if load_finished_run(out_dir, j, max_time_s, model_dir) is None]
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc="loop-eval",
                unit="run", disable=not progress)
     if processes <= 1:
@@ -252,18 +269,19 @@ def run_battery(out_dir: Path, jobs: Sequence[Job], processes: int = 1,
                 future.result()
                 bar.update()
     bar.close()
-    return write_summary(out_dir, jobs, max_time_s, corpus_dir, command)
+    return write_summary(out_dir, jobs, max_time_s, corpus_dir, command, model_dir)
 
 
 def write_summary(out_dir: Path, jobs: Sequence[Job], max_time_s: float | None = None,
-                  corpus_dir: Path | None = None, command: str = "") -> dict:
+                  corpus_dir: Path | None = None, command: str = "",
+                  model_dir: Path | None = None) -> dict:
     """``loop.json`` and the report from the finished runs of ``jobs`` on disk."""
     from gaze_autonomy.loop.report import eye_movements, write_report
 
     out_dir = Path(out_dir)
     runs, missing, errors = [], [], []
     for job in jobs:
-        run = load_finished_run(out_dir, job, max_time_s)
+        run = load_finished_run(out_dir, job, max_time_s, model_dir)
         if run is not None:
             runs.append(run)
         else:
@@ -467,7 +485,7 @@ def loop_eval(out_dir: Path, scenarios: str = "all", seeds: int = 1, first_seed:
               triggers: str = "intent,dwell,recogniser", faults: str = CLEAN,
               processes: int = 1, max_time_s: float | None = None,
               corpus_dir: Path | None = None, run: bool = True, progress: bool = True,
-              runner: Callable = run_job_with_loop) -> dict:
+              runner: Callable = run_job_with_loop, model_dir: Path | None = None) -> dict:
     """``gaze-autonomy loop-eval``: checks every option before any run, builds the jobs, runs
     those not yet on disk (``run=False``: none) and writes ``loop.json`` and the report."""
     if seeds < 1 or first_seed < 0:
@@ -481,6 +499,10 @@ def loop_eval(out_dir: Path, scenarios: str = "all", seeds: int = 1, first_seed:
         from gaze_autonomy.evaluation.corpus_stats import recording_folders
 
         recording_folders(Path(corpus_dir))  # refused now, not after hours of runs
+    if model_dir is not None:
+        from gaze_autonomy.recognition.training import load_run
+
+        load_run(Path(model_dir))  # a bad run folder refused now, not at the first recogniser run
     check_output_dir(Path(out_dir), "--out")
     jobs = battery_jobs(parse_scenarios(scenarios), range(first_seed, first_seed + seeds),
                         parse_triggers(triggers), parse_fault_conditions(faults))
@@ -488,11 +510,12 @@ def loop_eval(out_dir: Path, scenarios: str = "all", seeds: int = 1, first_seed:
                + (f" --first-seed {first_seed}" if first_seed else "")
                + f" --triggers {triggers} --faults {faults}"
                + (f" --max-time-s {max_time_s:g}" if max_time_s else "")
+               + (f" --model {model_dir}" if model_dir else "")
                + (f" --corpus {corpus_dir}" if corpus_dir else "") + f" --out {out_dir}")
     if not run:
-        return write_summary(Path(out_dir), jobs, max_time_s, corpus_dir, command)
+        return write_summary(Path(out_dir), jobs, max_time_s, corpus_dir, command, model_dir)
     return run_battery(Path(out_dir), jobs, processes, max_time_s, runner, progress,
-                       corpus_dir, command)
+                       corpus_dir, command, model_dir)
 
 
 def format_summary(summary: dict) -> str:

@@ -13,7 +13,7 @@ def _cmd_loop_eval(args) -> int:
         args.out, scenarios=args.scenarios, seeds=args.seeds, first_seed=args.first_seed,
         triggers=args.triggers, faults=args.faults, processes=args.processes,
         max_time_s=args.max_time_s, corpus_dir=args.corpus, run=not args.report_only,
-        progress=not args.quiet)
+        progress=not args.quiet, model_dir=args.model)
     print(format_summary(summary))
     print(f"wrote {Path(args.out) / 'loop.json'} and {Path(args.out) / 'report.md'}")
     return 0
@@ -39,6 +39,9 @@ def register(subparsers) -> None:
     p.add_argument("--processes", type=int, default=1, help="runs at a time (default 1)")
     p.add_argument("--max-time-s", type=float, default=None,
                    help="cap on each run's simulated time (default: the loop's own)")
+    p.add_argument("--model", type=Path, default=None,
+                   help="the recogniser trigger's run folder (default: the loop's own, "
+                   "models/recogniser_loop)")
     p.add_argument("--corpus", type=Path, default=None,
                    help="a corpus folder: its eye movements go beside the operator's")
     p.add_argument("--report-only", action="store_true",
