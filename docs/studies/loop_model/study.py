@@ -8,7 +8,11 @@ candidates, each trained on the same eight subjects with the same settings:
 - ``both``: the paper's features (HO, GO, GOA, GOAS), both hands (the bundled model's recipe);
 - ``dominant``: the same features, trained with the non-dominant hand's slot blanked
   (``train --hands dominant``);
-- ``noho``: no hand objects at all (GO, GOA, GOAS).
+- ``noho``: no hand objects at all (GO, GOA, GOAS);
+- ``dominant_cone``: ``dominant`` with a 1.5° gaze cone (``train --gaze-cone-deg 1.5``): where
+  the exact ray meets the table or nothing, an object within 1.5° of it is the gaze object
+  (the simulated tracker's bias is 1–1.5°, the paper's ETL-500 figure); tested with the same
+  cone, as it runs in the loop.
 
 Each is tested on two held-out subjects (s03 right-handed, s10 left-handed), every activity,
 with the loop's input (the non-dominant hand's slot empty) and, for reference, with both
@@ -17,12 +21,15 @@ the trigger view the executor sees: of the steps where the top pair's probabilit
 least the executor's threshold (0.6), the share whose pair is right (precision) and the
 share of labelled steps that reach it (coverage).
 
-    python docs/studies/loop_model/study.py --data CORPUS --models DIR --out docs/studies/loop_model/results.json
+    python docs/studies/loop_model/study.py --data CORPUS --models DIR \
+        --out docs/studies/loop_model/results.json
 
-``DIR`` holds cmp_both, cmp_dominant, cmp_noho (trained by the commands in README.md).
+``DIR`` holds cmp_both, cmp_dominant, cmp_noho, cmp_dominant_cone (trained by the commands in
+README.md).
 """
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -30,7 +37,6 @@ import numpy as np
 
 from gaze_autonomy.activity_objects import activity_names
 from gaze_autonomy.evaluation.metrics import class_scores
-from gaze_autonomy.features.config import FeatureConfig
 from gaze_autonomy.features.dataset import load_trials
 from gaze_autonomy.io_atomic import write_text_atomic
 from gaze_autonomy.recognition.predict import predict_trial
@@ -74,14 +80,15 @@ def main() -> None:
     results = {"test_subjects": TEST_SUBJECTS, "threshold": THRESHOLD, "models": {}}
     if args.out.is_file():  # a rerun scores only the models not scored yet
         results = json.loads(args.out.read_text())
-    for name in ("both", "dominant", "noho"):
+    for name in ("both", "dominant", "noho", "dominant_cone"):
         run = args.models / f"cmp_{name}"
         if name in results["models"] or not (run / "card.json").is_file():
             continue
         trained = load_run(run)
         entry = {"card_command": json.loads((run / "card.json").read_text())["command"]}
         for hands in ("dominant", "both"):
-            config = FeatureConfig(features=trained.feature_config.features, hands=hands)
+            # The model's own input (features, gaze cone) with the hands asked for.
+            config = dataclasses.replace(trained.feature_config, hands=hands)
             trained_in = trained
             if trained.feature_config.hands != hands:  # same network, other input
                 trained_in = _with_input(trained, config)
@@ -101,8 +108,6 @@ def main() -> None:
 
 def _with_input(trained, config):
     """``trained`` reading windows built with ``config`` (only ``hands`` differs)."""
-    import dataclasses
-
     return dataclasses.replace(trained, feature_config=config)
 
 
