@@ -78,7 +78,8 @@ PATH_SAMPLE_S = 0.02
 # and a margin for the tracking error between the planned and the measured arm.
 ARM_LINK_CLEARANCE_M = 0.003
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
-SET_DOWN_GOAL_CLEARANCE_M = 0.001  # IK clearance of the set-down pose (the held object may touch the table)
+# IK clearance of the set-down pose (the held object may touch the table).
+SET_DOWN_GOAL_CLEARANCE_M = 0.001
 # How far from upright a set-down object may be released (it settles onto its feet).
 SET_DOWN_TILT_RAD = np.deg2rad(4.0)
 SPOT_MARGIN_M = 0.015        # free-spot gap between footprints

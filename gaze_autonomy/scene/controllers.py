@@ -11,10 +11,10 @@ so no Python runs in the physics loop. See ``scene/README.md`` for why.
 """
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.common.value import AbstractValue
 from pydrake.multibody.tree import JacobianWrtVariable, JointActuatorIndex, PdControllerGains
 from pydrake.systems.controllers import InverseDynamicsController
 from pydrake.systems.framework import LeafSystem
