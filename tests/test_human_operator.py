@@ -481,6 +481,22 @@ def _first_seen_done(prim, spoon_poses, names=("pitcher", "mug", "spoon")):
     return None
 
 
+def test_a_move_is_done_only_once_the_object_was_seen_carried():
+    """A spoon grasped where it already counts as arrived (beside the mug) is not moved yet:
+    the move is seen done only after a carry (the closed loop's cleaning_sponge: a bottle
+    set down within spraying range of the sponge had its move seen done at the grasp)."""
+    from gaze_autonomy.human.activity import Primitive
+
+    move = Primitive(verb="move", target="mug", held="spoon")
+    beside = np.array([0.22, -0.12, 0.76])
+    R = np.eye(3)
+    assert _first_seen_done(move, [(beside, R)] * 60) is None
+    s = np.linspace(0.0, 1.0, 60)[:, None]
+    carry = beside + [0.0, 0.1, 0.05] - s * np.array([0.0, 0.1, 0.05])  # 11 cm in 1 s
+    t = _first_seen_done(move, [(p, R) for p in [*carry, *[beside] * 30]])
+    assert t is not None and t >= 1.0
+
+
 def test_a_slanted_lowering_into_the_pitcher_is_not_a_stir_but_circling_is():
     """The executor's move lowered the spoon into the pitcher at a slant (8 cm sideways) after
     a pause above it: with the horizontal path alone that was a stir seen done, one primitive

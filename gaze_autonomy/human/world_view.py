@@ -7,8 +7,9 @@ and the previous view (for speeds). The operator does not see the executor's int
 judges a primitive by its post-condition as a person would see it:
 
 - reach X: X is held;
-- move H to T: H has arrived, at rest, where the next act on T starts (its working part —
-  the spoon's bowl, the pitcher's spout, a lid — over T's opening), or beside T;
+- move H to T: H was seen carried, and has arrived, at rest, where the next act on T starts
+  (its working part — the spoon's bowl, the pitcher's spout, a lid — over T's opening), or
+  beside T;
 - set down H: H is upright on the table, at rest, and released;
 - open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out);
 - close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
@@ -342,8 +343,12 @@ def primitive_done(
         engaged = progress.engaged or (
             held == prim.held and _speed(view, previous, view.index(prim.held)) > MOVING_SPEED_M_S
         )
+        # Only a carry seen happening is a move done: an object grasped where it already
+        # counts as arrived (a bottle set down within spraying range of the sponge) is not
+        # moved yet, and the person waits for the move they want.
         done = (
-            held == prim.held
+            engaged
+            and held == prim.held
             and arrived(view, prim.held, prim.target, next_prim)
             and at_rest(view, previous, prim.held)
         )
