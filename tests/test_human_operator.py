@@ -497,6 +497,36 @@ def test_a_move_is_done_only_once_the_object_was_seen_carried():
     assert t is not None and t >= 1.0
 
 
+def test_a_lid_lowered_back_onto_its_seat_is_wrong_when_a_set_down_is_meant():
+    """Holding the opened pitcher lid, the person wants it set down: the arm lowering it back
+    onto the pitcher (a close) is wrong; lifting or carrying it off over the pitcher is not."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import WorldView, seat_offset_m, wrong_action
+
+    names = ("pitcher", "pitcher_lid")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    p_pitcher = np.array([0.3, 0.0, 0.75])
+    at_pitcher = WorldView(0.0, names, np.vstack([p_pitcher, p_pitcher]), q, np.zeros(3), q[0],
+                           held=-1)
+    seat = p_pitcher - seat_offset_m(at_pitcher, "pitcher_lid", "pitcher")[1] * np.array(
+        [0.0, 0.0, 1.0])  # the lid's frame where it sits on the seat
+
+    def view(t, offset):
+        p_lid = seat + offset
+        return WorldView(t, names, np.vstack([p_pitcher, p_lid]), q, p_lid + [0, 0, 0.1], q[0],
+                         held=1)
+
+    set_down = Primitive(verb="set_down", target="table", held="pitcher_lid")
+    lowering = (view(0.0, [0, 0, 0.035]), view(DT, [0, 0, 0.03]))
+    lifting = (view(0.0, [0, 0, 0.03]), view(DT, [0, 0, 0.035]))
+    carried_off = (view(0.0, [0.0, 0.0, 0.06]), view(DT, [0.0, 0.01, 0.06]))
+    assert wrong_action(set_down, lowering[1], lowering[0])
+    assert not wrong_action(set_down, lifting[1], lifting[0])
+    assert not wrong_action(set_down, carried_off[1], carried_off[0])
+    close = Primitive(verb="manipulate", target="pitcher", held="pitcher_lid", subverb="close")
+    assert not wrong_action(close, lowering[1], lowering[0])
+
+
 def test_a_slanted_lowering_into_the_pitcher_is_not_a_stir_but_circling_is():
     """The executor's move lowered the spoon into the pitcher at a slant (8 cm sideways) after
     a pause above it: with the horizontal path alone that was a stir seen done, one primitive

@@ -20,8 +20,9 @@ judges a primitive by its post-condition as a person would see it:
 
 A wrong primitive is seen as a person sees it: the gripper closing in on an object other than
 the intended one, an object other than the intended one grasped, or the held object carried
-to (or working at) an object other than the intended target, or lowered onto the table when
-it should go to a target.
+to (or working at) an object other than the intended target, lowered onto the table when
+it should go to a target, or (a lid or cap) lowered back onto its container's seat when it
+should go to the table.
 """
 
 import functools
@@ -496,6 +497,15 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
         target = ""
     if _carried_to_other(view, previous, held, target):
         return True
+    host = _spec(held).fits_on
+    if prim is not None and prim.verb == "set_down" and host in view.names:
+        # A lid lowered back onto its container's seat when it should go to the table: a
+        # close instead of the set-down (carrying it off over the container is not wrong).
+        horizontal, vertical = seat_offset_m(view, held, host)
+        vertical_before = seat_offset_m(previous, held, host)[1]
+        if (horizontal < SEAT_RADIUS_M and vertical < OFF_SEAT_M
+                and vertical < vertical_before - APPROACH_STEP_M):
+            return True
     if prim is not None and prim.verb in ("move", "manipulate") and target:
         # Lowered onto the table away from the target: a set-down instead.
         p = view.pose(held)[0]
