@@ -140,3 +140,38 @@ def test_the_machine_is_pure():
     inputs = ModeInputs(t_s=0.0, probabilities={REACH_SPOON: 0.9})
     assert advance(state, inputs, CONFIG) == advance(state, inputs, CONFIG)
     assert state == ModeState()
+
+
+def test_after_a_veto_the_next_most_likely_pair_fires():
+    """A recogniser splitting two targets 0.53 / 0.47 (a lid on its pitcher) at threshold 0.5:
+    the first fires, is vetoed while executing; the second, renormalised given 'not the
+    first' (0.47 / 0.47), fires next. Without renormalisation nothing fires again."""
+    config = ExecutorConfig(threshold=0.5, dwell_s=0.2, hysteresis=0.1, period_s=0.01)
+    split = {REACH_MUG: 0.53, REACH_SPOON: 0.47}
+    (state,) = run([(0.0, split, {})], config, state=ModeState(mode=Mode.EXECUTING,
+                                                              active=REACH_MUG,
+                                                              spent=frozenset({REACH_MUG})))
+    assert state.mode == Mode.EXECUTING
+    (aborted,) = run([(0.01, split, {"veto": True})], config, state=state)
+    assert aborted.mode == Mode.ABORTED and aborted.vetoed == {REACH_MUG}
+    stream = [(0.02 + k * DT, split, {}) for k in range(40)]
+    states = run(stream, config, state=aborted)
+    fired = [s for s in states if s.mode == Mode.PLANNING]
+    assert fired and fired[0].active == REACH_SPOON
+    plain = ExecutorConfig(threshold=0.5, dwell_s=0.2, hysteresis=0.1, period_s=0.01,
+                           renormalise_after_veto=False)
+    assert Mode.PLANNING not in modes(run(stream, plain, state=aborted))
+    # The veto is forgotten once the vetoed pair has fallen below threshold - hysteresis.
+    later = run([(1.0, {REACH_MUG: 0.2, REACH_SPOON: 0.1}, {})], config, state=aborted)
+    assert later[-1].vetoed == frozenset()
+
+
+def test_a_veto_while_armed_also_renormalises():
+    config = ExecutorConfig(threshold=0.55, dwell_s=0.1, hysteresis=0.1, confirm_required=True)
+    split = {REACH_MUG: 0.6, REACH_SPOON: 0.4}
+    states = run([(k * DT, split, {}) for k in range(15)], config)
+    assert states[-1].mode == Mode.ARMED and states[-1].candidate == REACH_MUG
+    after = run([(0.15, split, {"veto": True})] + [(0.16 + k * DT, split, {}) for k in range(15)],
+                config, state=states[-1])
+    assert after[0].mode == Mode.IDLE and after[0].vetoed == {REACH_MUG}
+    assert after[-1].mode == Mode.ARMED and after[-1].candidate == REACH_SPOON

@@ -34,6 +34,9 @@ class ExecutorConfig:
     confirm_required: bool = False
     period_s: float = 0.01
     allow_retarget: bool = True
+    # After a veto the vetoed pair counts as 0 and the others are renormalised
+    # (P(b | not a) = P(b) / (1 - P(a))) until it falls below threshold - hysteresis.
+    renormalise_after_veto: bool = True
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
     # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).

@@ -9,6 +9,12 @@ above threshold re-plans it (``retarget``). A pair that fired must fall below
 ``threshold - hysteresis`` before it can fire again, so a steady high probability triggers
 a primitive once.
 
+A veto says "not that one": with ``renormalise_after_veto`` the vetoed pair counts as 0 while
+its probability stays at or above ``threshold - hysteresis`` and the other pairs are divided by
+1 - its probability (:func:`given_not`), so the next most likely pair can fire: a recogniser
+that splits a lid and the pitcher it sits on 53 / 47 fires the first, is vetoed, and the
+second becomes ~1.
+
 NaN probabilities count as 0 (no pair is above threshold), so bad input gives no motion.
 """
 
@@ -41,6 +47,10 @@ class ModeState:
     active: tuple | None = None
     # Pairs that fired (or were vetoed) and have not yet fallen below threshold - hysteresis.
     spent: frozenset = frozenset()
+    # Pairs the operator vetoed (armed, planning or executing) and that have not yet fallen
+    # below threshold - hysteresis: with ``renormalise_after_veto`` they count as 0 and the
+    # other pairs are renormalised (module docstring).
+    vetoed: frozenset = frozenset()
     retarget: bool = False
     reason: str = ""
 
@@ -68,11 +78,25 @@ def _clean(probabilities: dict) -> dict:
             for k, p in probabilities.items()}
 
 
+def given_not(p: dict, vetoed) -> dict:
+    """The probabilities given that the intent is none of ``vetoed``: those count as 0 and the
+    rest are divided by 1 - their sum (unchanged when nothing else is left)."""
+    if not vetoed:
+        return p
+    rest = 1.0 - sum(p.get(k, 0.0) for k in vetoed)
+    if rest <= 1e-9:
+        return {k: 0.0 for k in p}
+    return {k: (0.0 if k in vetoed else min(1.0, v / rest)) for k, v in p.items()}
+
+
 def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig,
                      exclude=None) -> ModeState:
-    """Updates the dwelling candidate and the spent set from the probabilities."""
+    """Updates the dwelling candidate and the spent and vetoed sets from the probabilities."""
     low = config.threshold - config.hysteresis
     spent = frozenset(k for k in state.spent if p.get(k, 0.0) >= low)
+    vetoed = frozenset(k for k in state.vetoed if p.get(k, 0.0) >= low)
+    if config.renormalise_after_veto:
+        p = given_not(p, vetoed)
     candidate, since = state.candidate, state.candidate_since_s
     if candidate is not None and p.get(candidate, 0.0) < low:
         candidate = None
@@ -82,7 +106,8 @@ def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig
         best = max(eligible, key=eligible.get)
         if candidate is None or (best != candidate and eligible[best] > p.get(candidate, 0.0)):
             candidate, since = best, t
-    return replace(state, candidate=candidate, candidate_since_s=since, spent=spent)
+    return replace(state, candidate=candidate, candidate_since_s=since, spent=spent,
+                   vetoed=vetoed)
 
 
 def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> ModeState:
@@ -93,8 +118,9 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
 
     if mode in (Mode.PLANNING, Mode.EXECUTING) and (inputs.stop or inputs.veto):
         why = "stop" if inputs.stop else "veto"
+        vetoed = state.vetoed | ({state.active} if inputs.veto and state.active else set())
         return replace(state, mode=Mode.ABORTED, reason=f"{why} pressed", retarget=False,
-                       candidate=None)
+                       candidate=None, vetoed=frozenset(vetoed))
 
     if mode == Mode.PLANNING:
         if inputs.plan_ok is None:
@@ -121,8 +147,11 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
     if mode == Mode.ARMED:
         tracked = _track_candidate(state, p, t, config)
         if inputs.veto or inputs.stop:
-            spent = tracked.spent | ({state.candidate} if state.candidate else set())
+            dropped = {state.candidate} if state.candidate else set()
+            spent = tracked.spent | dropped
+            vetoed = tracked.vetoed | (dropped if inputs.veto else set())
             return replace(tracked, mode=Mode.IDLE, candidate=None, spent=frozenset(spent),
+                           vetoed=frozenset(vetoed),
                            reason="veto pressed" if inputs.veto else "stop pressed")
         if tracked.candidate != state.candidate:
             return replace(tracked, mode=Mode.IDLE)

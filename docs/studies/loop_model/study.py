@@ -44,6 +44,7 @@ from gaze_autonomy.recognition.training import load_run
 
 TEST_SUBJECTS = ["s03", "s10"]
 THRESHOLD = 0.6  # autonomy/config/executor.yaml
+OTHER_THRESHOLDS = (0.5, 0.7, 0.8)
 
 
 def score(trained, trials) -> dict:
@@ -67,6 +68,11 @@ def score(trained, trials) -> dict:
         "target_f1": round(class_scores(y[scored] % k, g[scored], k).weighted_f1, 4),
         "trigger_precision": round(float(np.mean(pair[fires] == y[fires])), 4),
         "trigger_coverage": round(float(fires.sum() / scored.sum()), 4),
+        # The same at other executor thresholds (the loop's operating point is chosen here).
+        "trigger_by_threshold": {
+            f"{th:g}": {"precision": round(float(np.mean(pair[f] == y[f])), 4),
+                        "coverage": round(float(f.sum() / scored.sum()), 4)}
+            for th in OTHER_THRESHOLDS for f in [scored & (p >= th)]},
     }
 
 

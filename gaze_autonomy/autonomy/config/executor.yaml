@@ -13,6 +13,11 @@ confirm_required: false
 period_s: 0.01
 # A reach may be retargeted while it is still in its approach transit.
 allow_retarget: true
+# A veto says "not that one": while the vetoed pair's probability stays at or above
+# threshold - hysteresis it counts as 0 and the other pairs are renormalised,
+# P(b | not a) = P(b) / (1 - P(a)), so the next most likely pair can fire (two objects the
+# recogniser splits 53 / 47, a lid on its pitcher, are then told apart by one veto).
+renormalise_after_veto: true
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
