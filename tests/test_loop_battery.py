@@ -263,3 +263,17 @@ def test_the_recogniser_s_model_is_part_of_a_finished_run(tmp_path):
     same = ModelLoop()
     run_battery(out, jobs, runner=same, progress=False, model_dir=other)
     assert same.calls == []
+
+
+def test_a_refused_trigger_is_not_an_execution():
+    """A trigger whose plan the executor refused (nothing held, say) moved nothing: not a
+    wrong execution, not an idle false trigger; counted as refused."""
+    refused = LoopEvent(2.0, "trigger", "manipulate", "pitcher", correct=False,
+                        latency_ms=900.0, outcome="refused")
+    idle_refused = LoopEvent(3.0, "trigger", "reach", "mug", correct=False, during_idle=True,
+                             outcome="refused")
+    r = run(events=[trig(1.0), trig(1.5, correct=False), refused, idle_refused])
+    assert r.wrong_triggers == 1 and r.false_triggers_idle == 0
+    f = figures(judge_runs([r]))
+    assert f["executions"] == 2 and f["wrong_trigger_count"] == 1
+    assert f["refused_triggers"] == 2 and f["false_triggers_idle"] == 0

@@ -44,6 +44,9 @@ def test_under_the_intent_trigger_the_first_reach_fires_at_the_operators_go_time
 
 def test_the_recogniser_output_reaches_the_executor_in_its_slots():
     parts = build_loop_diagram("powdered_drink", "recogniser", seed=0)
+    # The gaze sensor finds the gaze object the way the model was trained to (its card's cone).
+    cone_deg = parts.trained.feature_config.gaze_cone_deg
+    assert cone_deg > 0.0 and parts.sensor._cone_rad == pytest.approx(np.radians(cone_deg))
     simulator = make_simulator(parts.diagram, parts.handles)
     simulator.Initialize()
     root = simulator.get_mutable_context()

@@ -38,3 +38,15 @@ def test_unknown_trigger_fault_or_event_kind_is_refused_by_name():
         LoopEvent(0.0, "boom")
     with pytest.raises(EvaluationError, match="missing field 'seed'"):
         LoopRun.from_json({"scenario": "x", "events": []})
+
+
+def test_the_event_log_marks_the_refused_trigger():
+    from gaze_autonomy.loop.run import EventLog
+
+    log = EventLog.__new__(EventLog)  # only its event list is used here
+    log.events = [LoopEvent(1.0, "trigger", "reach", "mug", correct=False),
+                  LoopEvent(1.2, "intent_onset", "reach", "spoon")]
+    log._mark_trigger_refused("reach", "spoon")  # not the last trigger's pair: unchanged
+    assert log.events[0].outcome == ""
+    log._mark_trigger_refused("reach", "mug")
+    assert log.events[0].outcome == "refused" and log.events[1].kind == "intent_onset"

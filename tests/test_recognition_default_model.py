@@ -29,12 +29,14 @@ def test_predict_uses_the_bundled_model_by_default(tiny_corpus, tmp_path):
 
 
 def test_the_loop_model_reads_the_dominant_hand_alone_on_every_activity():
-    """The closed loop's model sees what the loop gives it: the gripper as the only hand."""
+    """The closed loop's model sees what the loop gives it: the gripper as the only hand, and
+    the gaze object with the 1.5 deg cone the loop's gaze sensor then uses."""
     from gaze_autonomy.recognition.predict import default_loop_model_dir
 
     trained = load_run(default_loop_model_dir(),
-                       expect_features=FeatureConfig(hands="dominant"),
+                       expect_features=FeatureConfig(hands="dominant", gaze_cone_deg=1.5),
                        expect_activities=activity_names())
     assert trained.feature_config.hands == "dominant"
+    assert trained.feature_config.gaze_config().cone_half_angle_deg == 1.5
     assert trained.history["loss"][-1] < trained.history["loss"][0]
     assert "--hands dominant" in (default_loop_model_dir() / "card.json").read_text()

@@ -27,7 +27,9 @@ Figures (:func:`figures`), for any set of runs:
 - ``false_triggers_per_min_idle``: triggers fired while the operator was idle, per minute of
   scheduled idle (score interval for a Poisson count, Wilson's construction);
 - ``wrong_triggers``: wrong (verb or object) triggers outside idle, as a fraction of the
-  triggers outside idle (the executions the operator meant something for);
+  triggers outside idle (the executions the operator meant something for); a trigger whose
+  plan the executor refused (a pair not allowable with what is held, no IK) moved nothing and
+  is counted apart (``refused_triggers``), here and in the idle count;
 - ``trigger_latency_ms_median``: over correct triggers outside idle (intent onset → trigger,
   or the reference each run names in ``latency_reference``);
 - ``n_runs``: how many runs the figures are over (top level: ``runs`` is the list of run
@@ -370,7 +372,9 @@ def figures(entries: Sequence[dict]) -> dict:
     judged = [e for e in entries if e["success"] is not None]
     successes = [e for e in judged if e["success"]]
     events = [ev for e in entries for ev in e["events"]]
-    triggers = [ev for ev in events if ev["kind"] == "trigger"]
+    fired = [ev for ev in events if ev["kind"] == "trigger"]
+    # A trigger whose plan was refused moved nothing: counted apart, not as an execution.
+    triggers = [ev for ev in fired if ev.get("outcome") != "refused"]
     meant = [ev for ev in triggers if not ev["during_idle"]]
     wrong = [ev for ev in meant if ev["correct"] is False]
     idle_triggers = len(triggers) - len(meant)
@@ -393,6 +397,7 @@ def figures(entries: Sequence[dict]) -> dict:
         "false_triggers_per_min_idle": idle_triggers / idle_min if idle_min > 0 else None,
         "false_triggers_per_min_idle_ci": poisson_score_interval(idle_triggers, idle_min),
         "executions": len(meant),
+        "refused_triggers": len(fired) - len(triggers),
         "wrong_trigger_count": len(wrong),
         "wrong_triggers": len(wrong) / len(meant) if meant else None,
         "wrong_triggers_ci": wilson_interval(len(wrong), len(meant)),

@@ -20,7 +20,8 @@ TRIGGERS = ("intent", "dwell", "recogniser")
 FAULTS = ("dropout", "noise", "offset", "latency", "nudge")
 EVENT_KINDS = (
     "intent_onset",  # the operator starts intending primitive `index` (verb, target)
-    "trigger",  # the executor armed a pair and started planning it (verb, target, correct)
+    "trigger",  # the executor armed a pair and started planning it (verb, target, correct;
+    # outcome 'refused' when the plan was refused: no motion)
     "primitive",  # the executor reported a primitive (outcome, post_condition_met)
     "veto",  # the operator pressed veto
     "retarget",  # the executor replanned a reach to another target
@@ -88,13 +89,17 @@ class LoopRun:
         return sum(1 for e in self.events
                    if e.kind == kind and all(getattr(e, k) == v for k, v in match.items()))
 
+    def executions(self) -> list:
+        """The triggers that moved the arm: those whose plan was not refused."""
+        return [e for e in self.events if e.kind == "trigger" and e.outcome != "refused"]
+
     @property
     def wrong_triggers(self) -> int:
-        return self.count("trigger", correct=False, during_idle=False)
+        return sum(1 for e in self.executions() if e.correct is False and not e.during_idle)
 
     @property
     def false_triggers_idle(self) -> int:
-        return self.count("trigger", during_idle=True)
+        return sum(1 for e in self.executions() if e.during_idle)
 
     def to_json(self) -> dict:
         d = asdict(self)

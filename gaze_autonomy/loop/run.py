@@ -10,7 +10,8 @@ Events (``LoopEvent.kind``):
 - ``intent_onset``: the operator's intent key changed to a primitive (time: its onset_s);
 - ``trigger``: the executor went to planning a pair (time: that executor update); ``correct``
   when the pair is the operator's current intent (verb and target), ``latency_ms`` from that
-  intent's onset, ``during_idle`` when the operator was in an idle period;
+  intent's onset, ``during_idle`` when the operator was in an idle period, ``outcome``
+  'refused' when its plan was refused (no motion: not an execution in the figures);
 - ``retarget``: a trigger while a reach was executing (the executor replans toward the new
   target; also logged as a ``trigger``);
 - ``primitive``: a new executor record (done / aborted / refused, its post-condition);
@@ -26,6 +27,7 @@ every primitive of the activity's dominant sequence, in order, done with its pos
 met (:func:`matched_primitives`), nothing was dropped and no safety violation occurred.
 """
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -200,6 +202,8 @@ class EventLog:
         self._mode, self._primitive = mode, text
         records = self._ex.GetOutputPort("records").Eval(ctx)
         for r in records[self._n_records:]:
+            if r.outcome == "refused":
+                self._mark_trigger_refused(r.verb, r.target)
             self.events.append(LoopEvent(r.t_end_s, "primitive", r.verb, r.target,
                                          outcome=r.outcome,
                                          post_condition_met=bool(r.post_condition_met),
@@ -208,6 +212,16 @@ class EventLog:
                 self.events.append(LoopEvent(r.t_end_s, "ik_failure", r.verb, r.target,
                                              detail=r.detail))
         self._n_records = len(records)
+
+    def _mark_trigger_refused(self, verb: str, target: str) -> None:
+        """The last trigger of (verb, target), if its plan was refused: outcome 'refused' (no
+        motion: not counted among the executions in the wrong-trigger figures)."""
+        for k in range(len(self.events) - 1, -1, -1):
+            e = self.events[k]
+            if e.kind == "trigger":
+                if (e.verb, e.target) == (verb, target) and not e.outcome:
+                    self.events[k] = dataclasses.replace(e, outcome="refused")
+                return
 
     def _log_trigger(self, t, text, retarget: bool):
         words = text.split()

@@ -2,7 +2,12 @@
 # ExecutorConfig). Probabilities are the recogniser's pair probabilities (or the product of
 # its verb and target marginals).
 # A pair arms when its probability stays >= threshold for dwell_s ...
-threshold: 0.6
+# 0.5, from the held-out corpus subjects (s03, s10, loop input, models/recogniser_loop;
+# docs/studies/loop_model): the top pair is right in 61 % of the steps where it reaches 0.5
+# (65 % of labelled steps get there), 78 % at 0.6 (40 %), 86 % at 0.7 (30 %). At 0.6 the
+# closed loop's first powdered-drink reach never fires (the lid on its pitcher splits 53 / 47);
+# at 0.5 the first fires, and a veto makes the other one fire (renormalise_after_veto).
+threshold: 0.5
 dwell_s: 0.25
 # ... and a pair that has fired (or is armed) counts as gone only below threshold - hysteresis:
 # a flicker around the threshold neither re-fires nor disarms it.
