@@ -108,3 +108,21 @@ def test_committed_diagrams_match_the_code(tmp_path):
     for system in ("operator", "gaze_rays", "gaze_sensor", "features", "recogniser",
                    "recogniser_to_executor", "executor", "safety_monitor", "station"):
         assert system in loop
+
+
+def test_an_activity_added_as_yaml_alone_runs_in_closed_loop(tmp_path):
+    """A new activity file naming a shipped scenario: nothing in the loop is written per
+    activity; its first primitive is intended and triggered (the recogniser watching)."""
+    activity = tmp_path / "stir_the_mug.yaml"
+    activity.write_text(
+        "name: stir_the_mug\nscenario: powdered_drink\nobjects: [mug, spoon]\nactions:\n"
+        "  - name: stir\n    steps:\n"
+        "      - dominant: {verb: reach, target: spoon}\n"
+        "      - dominant: {verb: move, target: mug, held: spoon}\n"
+        "      - dominant: {verb: manipulate, subverb: stir, target: mug, held: spoon}\n"
+        "      - dominant: {verb: set_down, target: table, held: spoon}\n")
+    out = run_loop(activity, "intent", seed=1, max_time_s=4.0, watch_recogniser=True,
+                   until=lambda log: any(e.kind == "trigger" for e in log.events))
+    assert out.run.scenario == "stir_the_mug" and out.run.n_primitives == 4
+    (first,) = [e for e in out.run.events if e.kind == "trigger"]
+    assert (first.verb, first.target, first.correct) == ("reach", "spoon", True)
