@@ -517,14 +517,42 @@ def test_a_lid_lowered_back_onto_its_seat_is_wrong_when_a_set_down_is_meant():
                          held=1)
 
     set_down = Primitive(verb="set_down", target="table", held="pitcher_lid")
-    lowering = (view(0.0, [0, 0, 0.035]), view(DT, [0, 0, 0.03]))
-    lifting = (view(0.0, [0, 0, 0.03]), view(DT, [0, 0, 0.035]))
+    lowering = (view(0.0, [0, 0, 0.013]), view(DT, [0, 0, 0.01]))
+    lifting = (view(0.0, [0, 0, 0.01]), view(DT, [0, 0, 0.013]))
+    dipping = (view(0.0, [0, 0, 0.035]), view(DT, [0.002, 0, 0.03]))  # a hand's set-down
     carried_off = (view(0.0, [0.0, 0.0, 0.06]), view(DT, [0.0, 0.01, 0.06]))
     assert wrong_action(set_down, lowering[1], lowering[0])
     assert not wrong_action(set_down, lifting[1], lifting[0])
+    assert not wrong_action(set_down, dipping[1], dipping[0])
     assert not wrong_action(set_down, carried_off[1], carried_off[0])
     close = Primitive(verb="manipulate", target="pitcher", held="pitcher_lid", subverb="close")
     assert not wrong_action(close, lowering[1], lowering[0])
+
+
+def test_a_bottle_has_arrived_to_spray_only_when_its_nozzle_is_aimed_at_the_sponge():
+    """Within range is not enough (the closed loop's cleaning_sponge: a pause of the carry
+    within 0.4 m of the sponge was seen as arrived, the spray seen done in the move itself)."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import WorldView, arrived, seat_offset_m
+
+    names = ("spray_bottle", "spray_bottle_cap", "sponge")
+    p_bottle, p_sponge = np.array([0.4, -0.1, 0.79]), np.array([0.7, -0.1, 0.75])
+    up = np.array([1.0, 0.0, 0.0, 0.0])
+    probe = WorldView(0.0, names, np.vstack([p_bottle, p_bottle, p_sponge]), np.tile(up, (3, 1)),
+                      np.zeros(3), up, held=0)
+    seat = p_bottle - seat_offset_m(probe, "spray_bottle_cap", "spray_bottle")[1] * np.array(
+        [0.0, 0.0, 1.0])  # the cap seated on the bottle
+
+    def view(cap_yaw_rad):
+        q_cap = np.array([np.cos(cap_yaw_rad / 2), 0.0, 0.0, np.sin(cap_yaw_rad / 2)])
+        return WorldView(0.0, names, np.vstack([p_bottle, seat, p_sponge]),
+                         np.vstack([up, q_cap, up]), p_bottle + [0, 0, 0.2], up, held=0)
+
+    spray = Primitive(verb="manipulate", target="sponge", held="spray_bottle", subverb="spray")
+    assert arrived(view(0.0), "spray_bottle", "sponge", spray)  # the nozzle (+x) at the sponge
+    assert arrived(view(np.deg2rad(20.0)), "spray_bottle", "sponge", spray)
+    assert not arrived(view(np.deg2rad(90.0)), "spray_bottle", "sponge", spray)
+    assert not arrived(view(np.pi), "spray_bottle", "sponge", spray)
 
 
 def test_a_slanted_lowering_into_the_pitcher_is_not_a_stir_but_circling_is():

@@ -8,8 +8,8 @@ judges a primitive by its post-condition as a person would see it:
 
 - reach X: X is held;
 - move H to T: H was seen carried, and has arrived, at rest, where the next act on T starts
-  (its working part — the spoon's bowl, the pitcher's spout, a lid — over T's opening), or
-  beside T;
+  (its working part — the spoon's bowl, the pitcher's spout, a lid — over T's opening; a
+  sprayer within range with its nozzle aimed at T), or beside T;
 - set down H: H is upright on the table, at rest, and released;
 - open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out);
 - close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
@@ -87,6 +87,9 @@ STILL_ANGULAR_RAD_S = np.deg2rad(4.0)
 STILL_S = 0.12
 POUR_SEEN_TILT_RAD = np.deg2rad(45.0)
 SPRAY_RANGE_M = 0.4
+# A sprayer is aimed at a target when its nozzle's heading (the sprayer's +x) points within
+# this angle of it, horizontally.
+SPRAY_AIM_RAD = np.deg2rad(30.0)
 # The robot heading elsewhere: the gripper within APPROACH_M of another object's grasp frame
 # and nearer to it than to the intended one by APPROACH_MARGIN_M, while it moves.
 APPROACH_M = 0.10
@@ -277,12 +280,28 @@ def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None
         return horizontal < SEAT_RADIUS_M and -0.01 < vertical < ARRIVED_ABOVE_TOP_M
     if subverb == "spray":
         d = view.pose(held)[0] - view.pose(target)[0]
-        return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M)
+        return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M and aimed_at(view, held, target))
     if subverb:
         extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
         return over_target(view, working_point_W(view, held, subverb), target, extra)
     d = view.pose(held)[0] - view.pose(target)[0]
     return bool(np.hypot(d[0], d[1]) < footprint_m(target) + footprint_m(held) + BESIDE_M)
+
+
+def aimed_at(view: WorldView, held: str, target: str) -> bool:
+    """Whether the sprayer riding on ``held`` points its nozzle (its +x) at ``target``,
+    horizontally within SPRAY_AIM_RAD; True when no sprayer rides on it (nothing to aim)."""
+    sprayer = next((n for n in view.names if n != held and _spec(n).fits_on == held
+                    and _riding_on(view, n, held)), None)
+    if sprayer is None:
+        return True
+    i = view.index(sprayer)
+    heading = view.R_WO[i][:2, 0]
+    toward = view.pose(target)[0][:2] - view.p_WO[i][:2]
+    norms = np.linalg.norm(heading) * np.linalg.norm(toward)
+    if norms < 1e-9:
+        return False
+    return bool(np.arccos(np.clip(heading @ toward / norms, -1.0, 1.0)) < SPRAY_AIM_RAD)
 
 
 @dataclass(frozen=True)
@@ -500,11 +519,12 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
     host = _spec(held).fits_on
     if prim is not None and prim.verb == "set_down" and host in view.names:
         # A lid lowered back onto its container's seat when it should go to the table: a
-        # close instead of the set-down (carrying it off over the container is not wrong).
+        # close instead of the set-down (carrying it off over the container, even dipping on
+        # the way as a hand's set-down does, is not wrong: only the last INSERTED_M count).
+        # The lid itself goes down (not its container up), onto the seat, not past it.
         horizontal, vertical = seat_offset_m(view, held, host)
-        vertical_before = seat_offset_m(previous, held, host)[1]
-        if (horizontal < SEAT_RADIUS_M and vertical < OFF_SEAT_M
-                and vertical < vertical_before - APPROACH_STEP_M):
+        lowering = view.pose(held)[0][2] < previous.pose(held)[0][2] - APPROACH_STEP_M
+        if horizontal < SEAT_RADIUS_M and -SEATED_M < vertical < INSERTED_M and lowering:
             return True
     if prim is not None and prim.verb in ("move", "manipulate") and target:
         # Lowered onto the table away from the target: a set-down instead.
