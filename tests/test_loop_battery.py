@@ -139,7 +139,7 @@ def test_targets_fail_and_no_data_are_told_apart():
 
 def test_fault_conditions_and_jobs():
     assert parse_fault_conditions("none,all") == [(), ("dropout",), ("noise",), ("offset",),
-                                                  ("latency",), ("nudge",)]
+                                                  ("latency",), ("nudge",), ("idle",)]
     assert parse_fault_conditions("noise+offset, none") == [("noise", "offset"), ()]
     with pytest.raises(UsageError, match="'glare'"):
         parse_fault_conditions("glare")
@@ -277,3 +277,25 @@ def test_a_refused_trigger_is_not_an_execution():
     f = figures(judge_runs([r]))
     assert f["executions"] == 2 and f["wrong_trigger_count"] == 1
     assert f["refused_triggers"] == 2 and f["false_triggers_idle"] == 0
+
+
+def test_the_idle_condition_measures_midas_touch_and_is_not_judged():
+    clean = run(trigger="recogniser", idle_s=0.0)
+    idle = run(trigger="recogniser", faults=("idle",), completed=False, idle_s=120.0,
+               events=[trig(5.0, correct=False, idle=True), trig(50.0)])
+    intent = run(trigger="intent")
+    summary = summarize([intent, clean, idle])
+    entry = next(e for e in summary["runs"] if e["condition"] == "idle")
+    assert entry["success"] is None
+    assert summary["success_rate"] == 1.0 and summary["judged"] == 1  # the clean run alone
+    assert summary["idle_min"] == 2.0 and summary["false_triggers_per_min_idle"] == 0.5
+    assert summary["by_trigger"]["recogniser"]["false_triggers_idle"] == 1
+    assert ("idle",) in parse_fault_conditions("all")
+
+
+def test_the_idle_condition_s_operator_idles_before_every_primitive():
+    from gaze_autonomy.loop.battery import IDLE_RUN_S, idle_operator_config
+
+    config = idle_operator_config()
+    config.validate()
+    assert config.idle_probability == 1.0 and IDLE_RUN_S >= 120.0

@@ -25,7 +25,9 @@ Figures (:func:`figures`), for any set of runs:
 - ``completion_time_s_median`` over successful runs; ``completion_time_ratio_median``: the
   median of each successful run's time over its intent run's (paired);
 - ``false_triggers_per_min_idle``: triggers fired while the operator was idle, per minute of
-  scheduled idle (score interval for a Poisson count, Wilson's construction);
+  scheduled idle (score interval for a Poisson count, Wilson's construction), over the clean
+  runs and the ``idle`` condition's (an idle period of 10–30 s before every primitive,
+  IDLE_RUN_S of it; those runs measure the Midas touch, not completion, and are not judged);
 - ``wrong_triggers``: wrong (verb or object) triggers outside idle, as a fraction of the
   triggers outside idle (the executions the operator meant something for); a trigger whose
   plan the executor refused (a pair not allowable with what is held, no IK) moved nothing and
@@ -69,6 +71,10 @@ TARGET_TIME_RATIO = 1.3
 TARGET_FALSE_PER_MIN = 1.0 / 10.0
 TARGET_WRONG = 0.05
 TARGET_REALTIME = 2.0
+# The idle condition (the Midas-touch test): how long a run lasts, simulated. It measures
+# triggers during idle gaze, not completion: its runs are not judged for success.
+IDLE = "idle"
+IDLE_RUN_S = 180.0
 
 
 # --- jobs ---------------------------------------------------------------------------------------
@@ -160,15 +166,28 @@ def battery_jobs(scenarios: Sequence[str], seeds: Sequence[int], triggers: Seque
 
 
 # --- running ------------------------------------------------------------------------------------
+def idle_operator_config():
+    """The operator of the ``idle`` condition: an idle period (looking around, resting the eyes
+    on an object, talking to someone off the table; 10–30 s) before every primitive."""
+    from gaze_autonomy.human.operator_model import OperatorConfig
+
+    return OperatorConfig(idle_probability=1.0)
+
+
 def run_job_with_loop(job: Job, max_time_s: float | None, model_dir: Path | None = None):
     """The default runner: ``loop.run.run_loop`` for the job (its activity, trigger, operator
     seed, faults, time cap: None is the loop's own; the recogniser's run folder, None: the
-    loop's default model); (LoopRun, operator samples)."""
+    loop's default model); (LoopRun, operator samples). The ``idle`` condition runs the
+    :func:`idle_operator_config` operator for at most IDLE_RUN_S."""
     from gaze_autonomy.loop.run import run_loop
 
+    options = {}
+    if IDLE in job.faults:
+        options["operator_config"] = idle_operator_config()
+        max_time_s = min(max_time_s or IDLE_RUN_S, IDLE_RUN_S)
     outcome = run_loop(job.scenario, job.trigger, job.seed, faults=job.faults,
                        model_dir=model_dir if job.trigger == "recogniser" else None,
-                       max_time_s=max_time_s)
+                       max_time_s=max_time_s, **options)
     return outcome.run, outcome.samples
 
 
@@ -354,7 +373,7 @@ def judge_runs(runs: Sequence[LoopRun]) -> list[dict]:
         entry = run.to_json()
         entry["key"] = Job(run.scenario, run.seed, run.trigger, run.faults).key
         entry["condition"] = fault_condition_name(run.faults)
-        if bound_run is None:
+        if bound_run is None or IDLE in run.faults:
             success, bound, ratio = None, None, None
         elif bound_run.completed and math.isfinite(bound_run.time_s) and bound_run.time_s > 0:
             bound = TIME_BOUND_FACTOR * bound_run.time_s
@@ -437,10 +456,20 @@ def summarize(runs: Sequence[LoopRun]) -> dict:
     by_fault = {c: {t: figures(of([e for e in entries if e["condition"] == c], t))
                     for t in present if of([e for e in entries if e["condition"] == c], t)}
                 for c in conditions}
+    # Midas touch: idle gaze in the clean runs and in the idle condition's, together.
+    with_idle = [e for e in entries if e["condition"] in (CLEAN, IDLE)]
+    for t in present:
+        by_trigger[t].update(_idle_figures(figures(of(with_idle, t))))
     summary = {**figures(of(clean, "recogniser")), "trigger": "recogniser", "runs": entries,
                "by_trigger": by_trigger, "by_scenario": by_scenario, "by_fault": by_fault}
+    summary.update(_idle_figures(figures(of(with_idle, "recogniser"))))
     summary["targets"] = judge_targets(summary)
     return summary
+
+
+def _idle_figures(f: dict) -> dict:
+    return {k: f[k] for k in ("false_triggers_idle", "idle_min", "false_triggers_per_min_idle",
+                              "false_triggers_per_min_idle_ci")}
 
 
 def judge_targets(summary: dict) -> list[dict]:

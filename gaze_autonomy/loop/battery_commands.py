@@ -32,8 +32,9 @@ def register(subparsers) -> None:
     p.add_argument("--triggers", default=TRIGGERS_DEFAULT,
                    help=f"comma list of intent, dwell, recogniser (default {TRIGGERS_DEFAULT})")
     p.add_argument("--faults", default="none",
-                   help="comma list of conditions: none, all (each fault alone), a fault "
-                   "(dropout, noise, offset, latency, nudge) or faults joined by '+' "
+                   help="comma list of conditions: none, all (each alone), a fault "
+                   "(dropout, noise, offset, latency, nudge), idle (an idle period before "
+                   "every primitive, 180 s: the Midas-touch test) or conditions joined by '+' "
                    "(default none)")
     p.add_argument("--out", required=True, type=Path, help="the battery's folder")
     p.add_argument("--processes", type=int, default=1, help="runs at a time (default 1)")

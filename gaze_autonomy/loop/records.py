@@ -17,7 +17,9 @@ from dataclasses import asdict, dataclass, field
 from gaze_autonomy.errors import EvaluationError, allowed
 
 TRIGGERS = ("intent", "dwell", "recogniser")
-FAULTS = ("dropout", "noise", "offset", "latency", "nudge")
+# Run conditions besides the clean one: the five faults, and ``idle`` (the operator
+# takes an idle period before every primitive: the Midas-touch test; loop/battery.py).
+FAULTS = ("dropout", "noise", "offset", "latency", "nudge", "idle")
 EVENT_KINDS = (
     "intent_onset",  # the operator starts intending primitive `index` (verb, target)
     "trigger",  # the executor armed a pair and started planning it (verb, target, correct;
