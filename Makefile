@@ -15,15 +15,15 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The powdered drink in closed loop: the simulated person's gaze, the bundled recogniser and
-# the executor (threshold 0.5: at 0.6 the first reach never fires; see gaze_autonomy/loop/README.md).
-# 60 simulated seconds: the arm takes the pitcher's lid off and sets it down, and the recogniser's
-# mistakes show (a wrong "manipulate pitcher" closes the lid again first; a wrong "reach pitcher"
-# is vetoed). 155 s of wall time measured on the shared two-core machine.
+# The powdered drink in closed loop: the simulated person's gaze, the loop's bundled recogniser
+# (models/recogniser_loop) and the executor at its own threshold (0.5). 90 simulated seconds:
+# the recogniser's first guesses are wrong (reach the pitcher, the mug) and the person vetoes
+# them, then the arm takes the pitcher's lid off, a wrong "manipulate pitcher" (closing it
+# again) is vetoed, and the lid is set down (gaze_autonomy/loop/README.md, docs/results/loop/).
 demo: $(STAMP)
 	mkdir -p out
-	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --model models/recogniser \
-		--threshold 0.5 --max-time 60 --record out/demo.html --out out/demo.json
+	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --max-time 90 \
+		--record out/demo.html --out out/demo.json
 
 test: $(STAMP)
 	$(PY) -m pytest -q
