@@ -204,6 +204,62 @@ def test_control_plant_lumps_the_gripper_mass_at_the_flange(powdered):
     assert control_mass == pytest.approx(arm_mass + gripper_mass)
 
 
+def _arm_control_plant(powdered):
+    from pydrake.math import RigidTransform
+
+    from gaze_autonomy.scene.scenario import pose_matrix
+
+    handles = powdered.handles
+    return controllers.make_arm_control_plant(
+        handles.plant, handles.arm_instance, handles.gripper_instance,
+        RigidTransform(pose_matrix(powdered.scenario.arm_base)))
+
+
+def test_pd_controller_gives_the_inverse_dynamics_controllers_bits_without_its_state(powdered):
+    """With ki = 0 the stateless PD computed torque equals Drake's InverseDynamicsController
+    bit for bit (same operations, same order), and holds no continuous state."""
+    from pydrake.systems.controllers import InverseDynamicsController
+
+    control = _arm_control_plant(powdered)
+    gains = powdered.scenario.arm_controller
+    assert not any(gains.ki)
+    drake_pid = InverseDynamicsController(
+        control, kp=np.asarray(gains.kp), ki=np.zeros(7), kd=np.asarray(gains.kd),
+        has_reference_acceleration=False)
+    pd = controllers.PdInverseDynamicsController(control, gains.kp, gains.kd)
+    pid_context, pd_context = drake_pid.CreateDefaultContext(), pd.CreateDefaultContext()
+    assert pid_context.num_continuous_states() == 7 and pd_context.num_total_states() == 0
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        x, x_d = rng.normal(size=14), rng.normal(size=14)
+        for system, context in ((drake_pid, pid_context), (pd, pd_context)):
+            system.get_input_port_estimated_state().FixValue(context, x)
+            system.get_input_port_desired_state().FixValue(context, x_d)
+        for port in ("actuation", "generalized_force"):
+            np.testing.assert_array_equal(pd.GetOutputPort(port).Eval(pd_context),
+                                          drake_pid.GetOutputPort(port).Eval(pid_context))
+
+
+def test_station_has_no_continuous_state_unless_an_integral_gain_is_set(powdered):
+    import dataclasses
+
+    context = powdered.diagram.CreateDefaultContext()
+    assert context.num_continuous_states() == 0
+    scenario = powdered.scenario
+    with_ki = dataclasses.replace(scenario, arm_controller=dataclasses.replace(
+        scenario.arm_controller, ki=[1.0] * 7))
+    diagram, _ = st.build_station(with_ki)
+    assert diagram.CreateDefaultContext().num_continuous_states() == 7
+
+
+def test_pd_controller_refuses_gains_of_the_wrong_size(powdered):
+    from gaze_autonomy.errors import SceneError
+
+    with pytest.raises(SceneError, match="7 positions"):
+        controllers.PdInverseDynamicsController(_arm_control_plant(powdered), [1.0] * 6,
+                                                [1.0] * 7)
+
+
 def test_scripted_motion_starts_at_rest_at_home_and_is_tracked():
     scenario = load_scenario("cleaning_sponge")
     q, v = st.scripted_joint_positions(scenario.q_home_rad, [0.0, st.SCRIPT_PERIOD_S])

@@ -1,7 +1,8 @@
 """The station's low-level controllers: joint-space arm tracking and finger-width gripper control.
 
-Arm: Drake's ``InverseDynamicsController`` (computed torque, PID on joint positions) on a
-separate 7-DOF control plant that holds the arm and the gripper lumped into one rigid body at
+Arm: computed torque (Drake's ``InverseDynamicsController``: PID on joint positions, or, when
+every integral gain is zero, ``PdInverseDynamicsController``: the same PD and inverse dynamics
+without the PID's integral state) on a separate 7-DOF control plant that holds the arm and the gripper lumped into one rigid body at
 the flange, plus the held object's weight as a feed-forward (``HeldLoadFeedforward``: the
 controller is told the payload, as a real arm's is), followed by a saturation at the
 actuators' effort limits. Gripper: the plant's own
@@ -16,9 +17,9 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable, JointActuatorIndex, PdControllerGains
-from pydrake.systems.controllers import InverseDynamicsController
-from pydrake.systems.framework import LeafSystem
-from pydrake.systems.primitives import Adder, MatrixGain, Saturation
+from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Adder, Gain, MatrixGain, Saturation, SparseMatrixGain
 
 from gaze_autonomy.errors import SceneError
 from gaze_autonomy.scene import arm as arm_models
@@ -159,6 +160,59 @@ class HeldLoadFeedforward(LeafSystem):
         output.SetFromVector(held_load_torque(J, self._mass[held], self._gravity))
 
 
+class PdInverseDynamicsController(Diagram):
+    """``InverseDynamicsController`` with ki = 0, minus the PID's integral state.
+
+    Drake's controller always holds the PID's integral as continuous state, even when every
+    ki is zero; that state alone makes the station a hybrid system, and the Simulator then runs
+    its error-controlled integrator between events, evaluating the integral's derivative (so
+    the arm's desired state, in the closed loop the executor's trajectory in Python) at every
+    Runge-Kutta stage: 32 000 evaluations in 30 s of the loop instead of 3 000. This diagram
+    computes the same thing without it, with the same operations in the same order (the same
+    bits on 2 000 random states, tests/test_station.py):
+    vd* = kp·(q_d − q) + kd·(v_d − v), τ = InverseDynamics(q, v, vd*), actuation = B⁺·τ.
+
+    Ports as ``InverseDynamicsController``'s: inputs ``estimated_state``, ``desired_state``
+    (2n each: positions, velocities); outputs ``actuation`` (n), ``generalized_force`` (n).
+    """
+
+    def __init__(self, control_plant, kp, kd):
+        super().__init__()
+        kp, kd = np.asarray(kp, dtype=float), np.asarray(kd, dtype=float)
+        n = control_plant.num_positions()
+        if kp.shape != (n,) or kd.shape != (n,):
+            raise SceneError(f"PD gains of shape {kp.shape} and {kd.shape}; the control plant "
+                             f"has {n} positions")
+        builder = DiagramBuilder()
+        negate = builder.AddNamedSystem("-x", Gain(-1.0, 2 * n))
+        error = builder.AddNamedSystem("x_d - x", Adder(2, 2 * n))
+        pd = builder.AddNamedSystem("pd", MatrixGain(np.hstack([np.diag(kp), np.diag(kd)])))
+        dynamics = builder.AddNamedSystem("InverseDynamics", InverseDynamics(
+            control_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
+        b_inverse = builder.AddNamedSystem(
+            "B⁻¹", SparseMatrixGain(control_plant.MakeActuationMatrixPseudoinverse()))
+        builder.Connect(negate.get_output_port(), error.get_input_port(1))
+        builder.Connect(error.get_output_port(), pd.get_input_port())
+        builder.Connect(pd.get_output_port(), dynamics.get_input_port_desired_acceleration())
+        builder.Connect(dynamics.get_output_port_generalized_force(), b_inverse.get_input_port())
+        builder.ExportInput(negate.get_input_port(), "estimated_state")
+        builder.ConnectInput("estimated_state", dynamics.get_input_port_estimated_state())
+        builder.ExportInput(error.get_input_port(0), "desired_state")
+        builder.ExportOutput(b_inverse.get_output_port(), "actuation")
+        builder.ExportOutput(dynamics.get_output_port_generalized_force(), "generalized_force")
+        builder.BuildInto(self)
+        self._control_plant = control_plant  # InverseDynamics does not own it
+
+    def get_input_port_estimated_state(self):
+        return self.GetInputPort("estimated_state")
+
+    def get_input_port_desired_state(self):
+        return self.GetInputPort("desired_state")
+
+    def get_output_port_control(self):
+        return self.GetOutputPort("actuation")
+
+
 def add_arm_controller(
     builder, plant, arm_instance, gripper_instance, X_WBase, gains: ArmControllerConfig,
     object_bodies=(), grasp_state=None,
@@ -170,16 +224,13 @@ def add_arm_controller(
     """
     check_arm_actuation_order(plant, arm_instance)
     control_plant = make_arm_control_plant(plant, arm_instance, gripper_instance, X_WBase)
-    controller = builder.AddNamedSystem(
-        "arm_controller",
-        InverseDynamicsController(
-            control_plant,
-            kp=np.asarray(gains.kp, dtype=float),
-            ki=np.asarray(gains.ki, dtype=float),
-            kd=np.asarray(gains.kd, dtype=float),
-            has_reference_acceleration=False,
-        ),
-    )
+    kp, ki, kd = (np.asarray(g, dtype=float) for g in (gains.kp, gains.ki, gains.kd))
+    if np.any(ki != 0.0):
+        controller = InverseDynamicsController(control_plant, kp=kp, ki=ki, kd=kd,
+                                               has_reference_acceleration=False)
+    else:
+        controller = PdInverseDynamicsController(control_plant, kp, kd)
+    builder.AddNamedSystem("arm_controller", controller)
     effort = arm_effort_limits(plant, arm_instance)
     saturation = builder.AddNamedSystem("arm_effort_limits", Saturation(-effort, effort))
     builder.Connect(
