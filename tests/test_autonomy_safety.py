@@ -600,3 +600,57 @@ def test_the_quick_benchmark_measures_its_named_figures():
                             "safety_step_cold_us_p50", "safety_sim_slowdown"}
     assert all(math.isfinite(v) and v > 0 for v in figures.values())
     assert figures["safety_step_us_p99"] >= figures["safety_step_us_p50"]
+
+
+def test_gathered_splits_hold_each_splits_rows_in_order(fixed):
+    """robot_clearances reads the split's arrays gathered once: the same rows, ids, poses."""
+    geometry = fixed.monitor._geometry
+    assert len(geometry.gathered_splits) == len(geometry.splits)
+    for (robot, env), split in zip(geometry.splits, geometry.gathered_splits, strict=True):
+        np.testing.assert_array_equal(split.robot, robot)
+        np.testing.assert_array_equal(split.env_body_rows, geometry.body_of[env])
+        np.testing.assert_array_equal(split.R_BG_env, geometry.X_BG[env, :3, :3])
+        assert split.robot_ids == tuple(geometry.ids[k] for k in robot)
+        assert set(split.robot_arm) <= {0, 1} and set(split.env_table) <= {0, 2}
+    assert geometry.gathered_splits is geometry.gathered_splits  # made once
+
+
+class _NanForOnePair:
+    """A QueryObject stand-in: the real distances, but NaN for the ``nan_call``-th pair asked."""
+
+    def __init__(self, query, nan_call: int):
+        self._query, self._nan_call, self.calls = query, nan_call, []
+
+    def ComputeSignedDistancePairClosestPoints(self, a, b):  # noqa: N802 (Drake's name)
+        self.calls.append((a, b))
+        result = self._query.ComputeSignedDistancePairClosestPoints(a, b)
+        if len(self.calls) - 1 != self._nan_call:
+            return result
+        return type("Pair", (), {"distance": float("nan")})()
+
+    def ComputeSignedDistanceToPoint(self, p, bound):  # noqa: N802
+        return self._query.ComputeSignedDistanceToPoint(p, bound)
+
+
+def test_a_distance_that_cannot_be_computed_reads_as_nan_naming_its_pair(home):
+    """The spoon held (touching the table): a NaN for the one table pair is what its slot
+    reports, named; the other slots keep their real values."""
+    query = home.station.GetOutputPort("query_object").Eval(home.station_context)
+    geometry = home.monitor._geometry
+    X_WB = geometry.body_poses_W(home.station.GetOutputPort("body_poses").Eval(
+        home.station_context))
+    centre, radius = person_head_sphere(home.scenario)
+    held = home.handles.object_index("spoon")
+    clean = sf.robot_clearances(query, geometry, X_WB, held, centre, radius, 0.05, 0.05)
+    assert clean.table_hand_m < 0.05 and clean.names["table_hand_m"] == "spoon vs table"
+    probe = _NanForOnePair(query, nan_call=-1)
+    sf.robot_clearances(probe, geometry, X_WB, held, centre, radius, 0.05, 0.05)
+    inspector = home.handles.scene_graph.model_inspector()
+    table_calls = [k for k, (a, b) in enumerate(probe.calls)
+                   if inspector.GetName(b).startswith("table")
+                   and inspector.GetName(a).startswith("spoon")]
+    stub = _NanForOnePair(query, nan_call=table_calls[-1])
+    c = sf.robot_clearances(stub, geometry, X_WB, held, centre, radius, 0.05, 0.05)
+    assert np.isnan(c.table_hand_m) and c.names["table_hand_m"] == "spoon vs table"
+    assert (c.object_hand_m, c.object_arm_m, c.table_arm_m) == (
+        clean.object_hand_m, clean.object_arm_m, clean.table_arm_m)

@@ -33,6 +33,7 @@ The checks are pure functions of numpy arrays (``joint_position_excess_rad``,
 import copy
 import dataclasses
 import enum
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -443,6 +444,50 @@ class RobotGeometry:
         """(B, 4, 4) world poses of the listed bodies, from the plant's body poses."""
         return np.array([body_poses[b].GetAsMatrix4() for b in self.body_index])
 
+    @functools.cached_property
+    def gathered_splits(self) -> tuple:
+        """``splits`` as gathered arrays (``_SplitArrays``), in the same order; made once."""
+        return tuple(_SplitArrays.of(self, robot, env) for robot, env in self.splits)
+
+
+@dataclass(frozen=True)
+class _SplitArrays:
+    """One robot / environment split of ``RobotGeometry`` gathered into the arrays that
+    ``robot_clearances`` needs (built once per held index: it runs every control step)."""
+
+    robot: np.ndarray  # (R,) geometry rows of the robot
+    env: np.ndarray  # (E,) geometry rows of the environment
+    robot_body_rows: np.ndarray  # (R,) body row of each
+    env_body_rows: np.ndarray  # (E,)
+    p_BG_robot: np.ndarray  # (R, 3) geometry origins in their body frames
+    R_BG_env: np.ndarray  # (E, 3, 3)
+    p_BG_env: np.ndarray  # (E, 3)
+    radius_robot_m: np.ndarray  # (R,)
+    half_env_m: np.ndarray  # (E, 3)
+    robot_ids: tuple  # (R,) GeometryId
+    env_ids: tuple  # (E,)
+    robot_arm: np.ndarray  # (R,) 1 for an arm link's geometry, else 0
+    env_table: np.ndarray  # (E,) 2 for the table's geometry, else 0
+    robot_row_of_id: dict  # GeometryId -> geometry row, robot geometries only
+
+    @classmethod
+    def of(cls, geometry: "RobotGeometry", robot, env) -> "_SplitArrays":
+        rb, eb = geometry.body_of[robot], geometry.body_of[env]
+        return cls(
+            robot=robot, env=env, robot_body_rows=rb, env_body_rows=eb,
+            p_BG_robot=geometry.X_BG[robot, :3, 3], R_BG_env=geometry.X_BG[env, :3, :3],
+            p_BG_env=geometry.X_BG[env, :3, 3], radius_robot_m=geometry.radius_m[robot],
+            half_env_m=geometry.half_extents_m[env],
+            robot_ids=tuple(geometry.ids[k] for k in robot.tolist()),
+            env_ids=tuple(geometry.ids[k] for k in env.tolist()),
+            robot_arm=(geometry.body_part[rb] == RobotGeometry.ARM).astype(int),
+            env_table=2 * (geometry.body_part[eb] == RobotGeometry.TABLE).astype(int),
+            robot_row_of_id={geometry.ids[k]: k for k in robot.tolist()},
+        )
+
+
+_CLEARANCE_KEYS = ("object_hand_m", "object_arm_m", "table_hand_m", "table_arm_m")
+
 
 def robot_clearances(query_object, geometry: RobotGeometry, X_WB, held_index: int,
                      p_W_head_m, head_radius_m: float, bound_m: float,
@@ -456,36 +501,48 @@ def robot_clearances(query_object, geometry: RobotGeometry, X_WB, held_index: in
     bounding boxes); farther pairs count as ``bound_m``. The head sphere's distance
     saturates at ``head_bound_m``.
     """
-    robot, env = geometry.splits[held_index + 1]
-    X_WB_robot = X_WB[geometry.body_of[robot]]
-    c_robot = _rotate_rows(X_WB_robot[:, :3, :3], geometry.X_BG[robot, :3, 3]) \
-        + X_WB_robot[:, :3, 3]
-    X_WB_env = X_WB[geometry.body_of[env]]
-    R_WG_env = _compose_rows(X_WB_env[:, :3, :3], geometry.X_BG[env, :3, :3])
-    p_WG_env = _rotate_rows(X_WB_env[:, :3, :3], geometry.X_BG[env, :3, 3]) + X_WB_env[:, :3, 3]
-    gaps = sphere_box_gaps_m(c_robot, geometry.radius_m[robot], R_WG_env, p_WG_env,
-                             geometry.half_extents_m[env])
+    split = geometry.gathered_splits[held_index + 1]
+    X_WB_robot = X_WB[split.robot_body_rows]
+    c_robot = _rotate_rows(X_WB_robot[:, :3, :3], split.p_BG_robot) + X_WB_robot[:, :3, 3]
+    X_WB_env = X_WB[split.env_body_rows]
+    R_WG_env = _compose_rows(X_WB_env[:, :3, :3], split.R_BG_env)
+    p_WG_env = _rotate_rows(X_WB_env[:, :3, :3], split.p_BG_env) + X_WB_env[:, :3, 3]
+    gaps = sphere_box_gaps_m(c_robot, split.radius_robot_m, R_WG_env, p_WG_env,
+                             split.half_env_m)
     i, j = np.nonzero(gaps < bound_m)
-    keys = ("object_hand_m", "object_arm_m", "table_hand_m", "table_arm_m")
-    best = dict.fromkeys(keys, bound_m)
+    best = dict.fromkeys(_CLEARANCE_KEYS, bound_m)
     names = {}
-    body_a, body_b = geometry.body_of[robot[i]], geometry.body_of[env[j]]
-    slots = (2 * (geometry.body_part[body_b] == RobotGeometry.TABLE)
-             + (geometry.body_part[body_a] == RobotGeometry.ARM))
-    for a, b, ba, bb, slot in zip(robot[i].tolist(), env[j].tolist(), body_a.tolist(),
-                                  body_b.tolist(), slots.tolist(), strict=True):
-        d = query_object.ComputeSignedDistancePairClosestPoints(
-            geometry.ids[a], geometry.ids[b]).distance
-        key = keys[slot]
-        # A NaN replaces any number: a distance that cannot be computed must not read as clear.
-        if d < best[key] or (d != d and best[key] == best[key]):
-            best[key] = d
-            names[key] = f"{geometry.body_names[ba]} vs {geometry.body_names[bb]}"
+    if len(i):
+        robot_ids, env_ids = split.robot_ids, split.env_ids
+        d = np.array([query_object.ComputeSignedDistancePairClosestPoints(
+            robot_ids[a], env_ids[b]).distance for a, b in zip(i.tolist(), j.tolist())])
+        slots = split.env_table[j] + split.robot_arm[i]
+        named = []
+        for slot, key in enumerate(_CLEARANCE_KEYS):
+            (rows,) = np.nonzero(slots == slot)
+            if not len(rows):
+                continue
+            # A NaN replaces any number: a distance that cannot be computed must not read as
+            # clear (the first NaN pair is named); else the first pair at the smallest
+            # distance, if below the bound.
+            nan = np.isnan(d[rows])
+            if nan.any():
+                k = rows[np.argmax(nan)]
+            else:
+                k = rows[np.argmin(d[rows])]
+                if not d[k] < bound_m:
+                    continue
+            best[key] = float(d[k])
+            a, b = split.robot_body_rows[i[k]], split.env_body_rows[j[k]]
+            # Named in the order the pairs first came below the bound (as a scan would).
+            first = rows[np.argmax(nan | (d[rows] < bound_m))]
+            named.append((first, key, f"{geometry.body_names[a]} vs {geometry.body_names[b]}"))
+        names = {key: name for _, key, name in sorted(named)}
     head = head_bound_m
-    robot_ids = {geometry.ids[k]: k for k in robot.tolist()}
+    robot_row_of_id = split.robot_row_of_id
     for result in query_object.ComputeSignedDistanceToPoint(
             np.asarray(p_W_head_m, dtype=float), head_radius_m + head_bound_m):
-        k = robot_ids.get(result.id_G)
+        k = robot_row_of_id.get(result.id_G)
         if k is not None and (result.distance - head_radius_m < head
                               or (result.distance != result.distance and head == head)):
             head = result.distance - head_radius_m
