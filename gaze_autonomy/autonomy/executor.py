@@ -320,6 +320,11 @@ class PrimitiveExecutor(LeafSystem):
         return state
 
     # --- outputs ------------------------------------------------------------------------------
+    def state(self, context) -> ExecutorState:
+        """The executor's state in its ``context`` (for logs and tests; do not modify). A new
+        value after every update: an unchanged one means no update since it was read."""
+        return self._state(context)
+
     def _state(self, context) -> ExecutorState:
         return context.get_abstract_state(self._state_index).get_value()
 

@@ -122,6 +122,10 @@ class EventLog:
         self._n_records = 0
         self._n_safety = 0
         self._held = -1
+        # The executor's and the safety monitor's state values last read: a step that did not
+        # update them (most steps: 60 Hz gaze events in between) has nothing new to log.
+        self._ex_state = None
+        self._monitor_state = None
         self.done = False
         self.done_s = math.nan
         self._started = started_wall_s
@@ -191,6 +195,10 @@ class EventLog:
     # --- the executor -------------------------------------------------------------------------
     def _observe_executor(self, root, t):
         ctx = self._ex.GetMyContextFromRoot(root)
+        state = self._ex.state(ctx)
+        if state is self._ex_state:
+            return
+        self._ex_state = state
         mode = Mode(int(self._ex.GetOutputPort("mode").Eval(ctx)[0]))
         text = self._ex.GetOutputPort("current_primitive").Eval(ctx)
         t_update = math.floor(t / self._period_s + 1e-6) * self._period_s
@@ -239,17 +247,24 @@ class EventLog:
     # --- the world ------------------------------------------------------------------------------
     def _observe_world(self, root, t):
         monitor = self.parts.monitor
-        events = monitor.GetOutputPort("events").Eval(monitor.GetMyContextFromRoot(root))
-        for v in events[self._n_safety:]:
-            d = v.as_dict()
-            self.events.append(LoopEvent(float(d.get("t_s", t)), "safety_violation",
-                                         detail=f"{d.get('kind', '')}: {d.get('detail', '')}"))
-        self._n_safety = len(events)
+        monitor_ctx = monitor.GetMyContextFromRoot(root)
+        monitor_state = monitor.monitor_state(monitor_ctx)
+        if monitor_state is not self._monitor_state:
+            self._monitor_state = monitor_state
+            events = monitor.GetOutputPort("events").Eval(monitor_ctx)
+            for v in events[self._n_safety:]:
+                d = v.as_dict()
+                self.events.append(LoopEvent(
+                    float(d.get("t_s", t)), "safety_violation",
+                    detail=f"{d.get('kind', '')}: {d.get('detail', '')}"))
+            self._n_safety = len(events)
         station_ctx = self.parts.station.GetMyContextFromRoot(root)
         held = int(round(self.parts.station.GetOutputPort("grasp.state").Eval(station_ctx)[0]))
+        if held == self._held:
+            return
         commanded = int(round(self._ex.GetOutputPort("grasp_command").Eval(
             self._ex.GetMyContextFromRoot(root))[0]))
-        if self._held >= 0 and held != self._held and commanded == self._held:
+        if self._held >= 0 and commanded == self._held:
             self.events.append(LoopEvent(t, "drop", target=self.parts.object_names[self._held],
                                          detail="the grasp let go while commanded to hold"))
         self._held = held
