@@ -6,7 +6,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
 from gaze_autonomy.autonomy.config import ExecutorConfig, load_affordances
-from gaze_autonomy.autonomy.executor import TARGET_SLOTS, PrimitiveExecutor
+from gaze_autonomy.autonomy.executor import (
+    TARGET_SLOTS,
+    PrimitiveExecutor,
+    pair_probabilities_by_name,
+)
 from gaze_autonomy.autonomy.modes import Mode
 from gaze_autonomy.autonomy.primitives import PrimitivePlanner
 from gaze_autonomy.autonomy.world import PlanningWorld
@@ -136,3 +140,23 @@ def test_a_new_reach_target_during_the_transit_replans_from_the_moving_command(p
     steps = np.abs(np.diff(np.array([before] + commands)[:, :7], axis=0)).max()
     assert steps < 0.02
     assert np.linalg.norm(commands[-1][7:]) > 0.01
+
+
+def test_pair_probabilities_are_named_by_slot_skipping_empty_slots_and_non_finite_values():
+    p = np.zeros((len(VERBS), TARGET_SLOTS))
+    p[0] = [0.7, np.nan, 0.2, 0.1]  # reach: mug, NaN for the spoon, ...
+    p[2, 3] = np.inf  # set down on the table: not finite, counts as 0
+    p[3, 1] = 0.4
+    names = ("mug", "spoon", "", "table")
+    out = pair_probabilities_by_name(p.ravel(), names)
+    assert out[("reach", "mug")] == 0.7 and out[("reach", "spoon")] == 0.0
+    assert out[("set_down", "table")] == 0.0 and out[("manipulate", "spoon")] == 0.4
+    assert all(target for _, target in out) and len(out) == len(VERBS) * 3
+    assert list(out)[:3] == [("reach", "mug"), ("reach", "spoon"), ("reach", "table")]
+
+
+def test_a_target_in_two_slots_gets_the_larger_probability():
+    p = np.zeros((len(VERBS), TARGET_SLOTS))
+    p[1, 0], p[1, 2] = 0.3, 0.6
+    out = pair_probabilities_by_name(p.ravel(), ("mug", "spoon", "mug", "table"))
+    assert out[("move", "mug")] == 0.6

@@ -129,6 +129,21 @@ def advance_stage(state: ExecutorState, inputs: StageInputs, object_index):
     return state, "finished", ""
 
 
+def pair_probabilities_by_name(p, target_names) -> dict:
+    """{(verb, target): P} from verb-major probabilities ``p`` (4·S) over S slots, the first
+    of them named by ``target_names`` ('' an empty slot: left out); a non-finite P counts as
+    0, and a target in two slots gets the larger."""
+    p = np.asarray(p, dtype=float).reshape(len(VERBS), -1)
+    rows = np.where(np.isfinite(p), p, 0.0).tolist()
+    out = {}
+    for verb, row in zip(VERBS, rows, strict=True):
+        for target, value in zip(target_names, row):
+            if target:
+                key = (verb, target)
+                out[key] = max(out.get(key, 0.0), value)
+    return out
+
+
 class PrimitiveExecutor(LeafSystem):
     """Carries out the recognised primitive: plans it, runs it, checks its post-condition.
 
@@ -220,17 +235,8 @@ class PrimitiveExecutor(LeafSystem):
         return X_WO, held, held_index, X_WG
 
     def _probability_dict(self, context) -> dict:
-        p = np.asarray(self._probabilities.Eval(context), dtype=float).reshape(len(VERBS),
-                                                                               self._slots)
-        names = self._targets.Eval(context)
-        out = {}
-        for i, verb in enumerate(VERBS):
-            for j, target in enumerate(names):
-                if target:
-                    key = (verb, target)
-                    value = p[i, j] if np.isfinite(p[i, j]) else 0.0
-                    out[key] = max(out.get(key, 0.0), float(value))
-        return out
+        return pair_probabilities_by_name(self._probabilities.Eval(context),
+                                          self._targets.Eval(context))
 
     def _snapshot(self, context, state: ExecutorState, t: float) -> WorldSnapshot:
         X_WO, held, _, X_WG = self._observe(context)
