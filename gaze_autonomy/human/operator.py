@@ -6,6 +6,8 @@ holds the result in its abstract state, which the outputs only read. See the mod
 docstring for the behaviour and ``human/README.md`` for the figures.
 """
 
+import dataclasses
+
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
@@ -186,25 +188,24 @@ class SimulatedOperator(LeafSystem):
     def _view(self, context, previous: WorldView | None) -> WorldView:
         poses = self._body_poses.Eval(context)
         X = [poses[i] for i in self._object_bodies]
+        R = [x.rotation() for x in X]
         X_WG = poses[self._gripper_body].multiply(self._X_BG)
+        R_WG = X_WG.rotation()
+        known = self._grasp_state.HasValue(context)
         view = WorldView(
             t_s=float(context.get_time()),
             names=self._setup.names,
             p_WO=np.array([x.translation() for x in X]),
-            q_WO=np.array([x.rotation().ToQuaternion().wxyz() for x in X]),
+            q_WO=np.array([r.ToQuaternion().wxyz() for r in R]),
             p_WG=np.asarray(X_WG.translation()),
-            q_WG=np.asarray(X_WG.rotation().ToQuaternion().wxyz()),
-            held=-1,
-            R_WO=np.array([x.rotation().matrix() for x in X]),
-            R_WG=X_WG.rotation().matrix(),
+            q_WG=np.asarray(R_WG.ToQuaternion().wxyz()),
+            held=int(round(float(self._grasp_state.Eval(context)[0]))) if known else -1,
+            R_WO=np.array([r.matrix() for r in R]),
+            R_WG=R_WG.matrix(),
         )
-        if self._grasp_state.HasValue(context):
-            held = int(round(float(self._grasp_state.Eval(context)[0])))
-        else:
-            held = infer_held(view, previous)
-        from dataclasses import replace
-
-        return replace(view, held=held)
+        if known:
+            return view
+        return dataclasses.replace(view, held=infer_held(view, previous))
 
     def handle_update(self, context, state) -> None:
         """The 60 Hz event's handler: writes the next OperatorState into ``state`` (public so
