@@ -593,3 +593,20 @@ def test_a_drop_is_seen_done_when_the_spoon_has_rolled_back_not_at_the_roll():
     assert _first_seen_done(drop, poses[:120]) is None  # rolled and paused: not over
     t = _first_seen_done(drop, poses)
     assert t is not None and t >= 3.0
+
+
+def test_the_nearest_grasp_distance_is_remembered_per_view_and_not_carried_by_replace():
+    from dataclasses import replace
+
+    from gaze_autonomy.human.world_view import WorldView, _grasp_points
+
+    names = ("mug", "spoon")
+    p = np.array([[0.5, 0.0, 0.75], [0.6, 0.2, 0.75]])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    view = WorldView(0.0, names, p, q, np.array([0.5, 0.1, 0.9]), q[0], held=-1)
+    points = _grasp_points("spoon")  # (F, 3) in the spoon's frame; here unrotated
+    expected = float(np.min(np.linalg.norm(p[1] + points - view.p_WG, axis=1)))
+    assert view.nearest_grasp_distance_m("spoon") == pytest.approx(expected, abs=1e-12)
+    assert view.nearest_grasp_distance_m("spoon") is view.nearest_grasp_distance_m("spoon")
+    moved = replace(view, p_WG=view.p_WG + [0.0, 0.0, 0.1])
+    assert moved.nearest_grasp_distance_m("spoon") != view.nearest_grasp_distance_m("spoon")

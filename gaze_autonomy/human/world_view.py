@@ -139,6 +139,17 @@ class WorldView:
     def held_name(self) -> str:
         return self.names[self.held] if self.held >= 0 else ""
 
+    def nearest_grasp_distance_m(self, name: str) -> float:
+        """The distance from the gripper to ``name``'s nearest grasp point (m).
+
+        Remembered per view: the operator compares each view with the previous one, so every
+        distance is asked twice (the view is immutable, its arrays read-only)."""
+        memo = self.__dict__.setdefault("_grasp_distance_memo", {})
+        if name not in memo:
+            memo[name] = float(np.min(np.linalg.norm(
+                self.point(name, _grasp_points(name)) - self.p_WG, axis=1)))
+        return memo[name]
+
 
 def infer_held(view: WorldView, previous: WorldView | None) -> int:
     """The object moving rigidly with the gripper (within HOLD_RADIUS_M of its grasp frame,
@@ -477,10 +488,6 @@ def _act_seen(subverb: str, progress: Progress, tilt_now_rad: float) -> bool:
     return progress.turn_rad >= TURN_SEEN_RAD.get(subverb, 0.0)  # spray
 
 
-def _nearest_grasp_distance(view: WorldView, name: str) -> float:
-    return float(np.min(np.linalg.norm(view.point(name, _grasp_points(name)) - view.p_WG, axis=1)))
-
-
 # A distance shrinking by more than this between two views counts as an approach (m).
 APPROACH_STEP_M = 2e-4
 
@@ -497,15 +504,15 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
         return True  # something else was just grasped
     if not held:
         if reach_target:
-            d_target = _nearest_grasp_distance(view, reach_target)
-            toward_target = _nearest_grasp_distance(previous, reach_target) - d_target
+            d_target = view.nearest_grasp_distance_m(reach_target)
+            toward_target = previous.nearest_grasp_distance_m(reach_target) - d_target
         else:
             d_target, toward_target = np.inf, -np.inf
         for name in view.names:
             if name == reach_target or _riding_on(view, name, reach_target):
                 continue
-            d = _nearest_grasp_distance(view, name)
-            toward = _nearest_grasp_distance(previous, name) - d
+            d = view.nearest_grasp_distance_m(name)
+            toward = previous.nearest_grasp_distance_m(name) - d
             # Closing in on it, faster than on the intended one (passing by does not count).
             closing = toward > APPROACH_STEP_M and toward > toward_target
             if closing and d < APPROACH_M and d + APPROACH_MARGIN_M < d_target:
