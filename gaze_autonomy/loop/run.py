@@ -126,6 +126,11 @@ class EventLog:
         # update them (most steps: 60 Hz gaze events in between) has nothing new to log.
         self._ex_state = None
         self._monitor_state = None
+        # Ports kept as handles: observe runs after every simulator step.
+        self._ex_ports = {name: self._ex.GetOutputPort(name) for name in
+                          ("mode", "current_primitive", "records", "grasp_command")}
+        self._safety_events = parts.monitor.GetOutputPort("events")
+        self._grasp_state = parts.station.GetOutputPort("grasp.state")
         self.done = False
         self.done_s = math.nan
         self._started = started_wall_s
@@ -199,8 +204,8 @@ class EventLog:
         if state is self._ex_state:
             return
         self._ex_state = state
-        mode = Mode(int(self._ex.GetOutputPort("mode").Eval(ctx)[0]))
-        text = self._ex.GetOutputPort("current_primitive").Eval(ctx)
+        mode = Mode(int(self._ex_ports["mode"].Eval(ctx)[0]))
+        text = self._ex_ports["current_primitive"].Eval(ctx)
         t_update = math.floor(t / self._period_s + 1e-6) * self._period_s
         if mode == Mode.PLANNING and (self._mode != Mode.PLANNING or text != self._primitive):
             self._log_trigger(t_update, text, retarget=self._mode == Mode.EXECUTING)
@@ -208,7 +213,7 @@ class EventLog:
             self.status.append((t_update, f"{mode.name.lower()}: {text}" if text
                                 else mode.name.lower()))
         self._mode, self._primitive = mode, text
-        records = self._ex.GetOutputPort("records").Eval(ctx)
+        records = self._ex_ports["records"].Eval(ctx)
         for r in records[self._n_records:]:
             if r.outcome == "refused":
                 self._mark_trigger_refused(r.verb, r.target)
@@ -251,7 +256,7 @@ class EventLog:
         monitor_state = monitor.monitor_state(monitor_ctx)
         if monitor_state is not self._monitor_state:
             self._monitor_state = monitor_state
-            events = monitor.GetOutputPort("events").Eval(monitor_ctx)
+            events = self._safety_events.Eval(monitor_ctx)
             for v in events[self._n_safety:]:
                 d = v.as_dict()
                 self.events.append(LoopEvent(
@@ -259,10 +264,10 @@ class EventLog:
                     detail=f"{d.get('kind', '')}: {d.get('detail', '')}"))
             self._n_safety = len(events)
         station_ctx = self.parts.station.GetMyContextFromRoot(root)
-        held = int(round(self.parts.station.GetOutputPort("grasp.state").Eval(station_ctx)[0]))
+        held = int(round(self._grasp_state.Eval(station_ctx)[0]))
         if held == self._held:
             return
-        commanded = int(round(self._ex.GetOutputPort("grasp_command").Eval(
+        commanded = int(round(self._ex_ports["grasp_command"].Eval(
             self._ex.GetMyContextFromRoot(root))[0]))
         if self._held >= 0 and commanded == self._held:
             self.events.append(LoopEvent(t, "drop", target=self.parts.object_names[self._held],
