@@ -137,7 +137,7 @@ def pair_probabilities_by_name(p, target_names) -> dict:
     rows = np.where(np.isfinite(p), p, 0.0).tolist()
     out = {}
     for verb, row in zip(VERBS, rows, strict=True):
-        for target, value in zip(target_names, row):
+        for target, value in zip(target_names, row, strict=False):  # names may be fewer
             if target:
                 key = (verb, target)
                 out[key] = max(out.get(key, 0.0), value)

@@ -515,7 +515,8 @@ def robot_clearances(query_object, geometry: RobotGeometry, X_WB, held_index: in
     if len(i):
         robot_ids, env_ids = split.robot_ids, split.env_ids
         d = np.array([query_object.ComputeSignedDistancePairClosestPoints(
-            robot_ids[a], env_ids[b]).distance for a, b in zip(i.tolist(), j.tolist())])
+            robot_ids[a], env_ids[b]).distance
+            for a, b in zip(i.tolist(), j.tolist(), strict=True)])
         slots = split.env_table[j] + split.robot_arm[i]
         named = []
         for slot, key in enumerate(_CLEARANCE_KEYS):

@@ -2,10 +2,10 @@
 
 Arm: computed torque (Drake's ``InverseDynamicsController``: PID on joint positions, or, when
 every integral gain is zero, ``PdInverseDynamicsController``: the same PD and inverse dynamics
-without the PID's integral state) on a separate 7-DOF control plant that holds the arm and the gripper lumped into one rigid body at
-the flange, plus the held object's weight as a feed-forward (``HeldLoadFeedforward``: the
-controller is told the payload, as a real arm's is), followed by a saturation at the
-actuators' effort limits. Gripper: the plant's own
+without the PID's integral state) on a separate 7-DOF control plant that holds the arm and the
+gripper lumped into one rigid body at the flange, plus the held object's weight as a
+feed-forward (``HeldLoadFeedforward``: the controller is told the payload, as a real arm's is),
+followed by a saturation at the actuators' effort limits. Gripper: the plant's own
 implicit PD controllers on the two finger sliders, driven by a desired opening width; their
 force is clipped by the finger actuators' effort limits. Everything here is Drake C++ systems,
 so no Python runs in the physics loop. See ``scene/README.md`` for why.
@@ -169,7 +169,7 @@ class PdInverseDynamicsController(Diagram):
     the arm's desired state, in the closed loop the executor's trajectory in Python) at every
     Runge-Kutta stage: 32 000 evaluations in 30 s of the loop instead of 3 000. This diagram
     computes the same thing without it, with the same operations in the same order (the same
-    bits on 2 000 random states, tests/test_station.py):
+    bits on random states: tests/test_station.py):
     vd* = kp·(q_d − q) + kd·(v_d − v), τ = InverseDynamics(q, v, vd*), actuation = B⁺·τ.
 
     Ports as ``InverseDynamicsController``'s: inputs ``estimated_state``, ``desired_state``
