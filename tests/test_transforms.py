@@ -51,3 +51,16 @@ def test_slerp_takes_the_short_arc():
     q1 = -tf.quat_from_axis_angle([0, 0, 1.0], 0.3)  # same rotation as +, opposite sign
     mid = tf.slerp(q0, q1, 0.5)
     assert tf.quat_angle_rad(mid, tf.quat_from_axis_angle([0, 0, 1.0], 0.2)) < 1e-9
+
+
+coordinates = st.floats(-1e3, 1e3, allow_nan=False, allow_subnormal=False)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(coordinates, min_size=6, max_size=6))
+def test_cross_gives_numpys_bits(ab):
+    a, b = np.array(ab[:3]), np.array(ab[3:])
+    assert np.array_equal(tf.cross(a, b), np.cross(a, b))
+    # Broadcasting over rows, as the gaze maths calls it (N, 3) x (3,).
+    rows = np.stack([a, b, a + b])
+    assert np.array_equal(tf.cross(rows, b), np.cross(rows, b))

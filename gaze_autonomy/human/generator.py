@@ -60,7 +60,7 @@ from gaze_autonomy.recording.types import (
     Recording,
     SupportSurface,
 )
-from gaze_autonomy.transforms import quat_rotate
+from gaze_autonomy.transforms import cross, quat_rotate
 
 POSE_RATE_HZ = 100.0
 TRIAL_STREAM = 2
@@ -131,9 +131,9 @@ def _slerp_dirs(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
 
 def _turn(d: np.ndarray, angles_rad: np.ndarray) -> np.ndarray:
     """Directions d (N, 3) turned by two small angles (N, 2) about axes across them."""
-    e1 = np.cross(d, np.array([0.0, 0.0, 1.0]))
+    e1 = cross(d, np.array([0.0, 0.0, 1.0]))
     e1 = _unit(np.where(np.linalg.norm(e1, axis=1, keepdims=True) < 1e-9, [1.0, 0.0, 0.0], e1))
-    e2 = np.cross(e1, d)
+    e2 = cross(e1, d)
     return _unit(d + angles_rad[:, :1] * e1 + angles_rad[:, 1:] * e2)
 
 
