@@ -7,6 +7,16 @@ quaternion is (..., 4) as (w, x, y, z); a point or vector is (..., 3); matrices 
 import numpy as np
 
 
+def _components(a, n: int) -> tuple:
+    """The ``n`` components along the last axis of ``a`` (views): what unpacking
+    ``np.moveaxis(a, -1, 0)`` gives, without its axis bookkeeping (tens of microseconds a call,
+    most of the time of these functions on the single rows of the online systems)."""
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 0 or a.shape[-1] != n:
+        raise ValueError(f"expected {n} components on the last axis; got shape {a.shape}")
+    return tuple(a[..., i] for i in range(n))
+
+
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternions with w >= 0 (one representative of q and -q)."""
     q = np.asarray(q, dtype=float)
@@ -16,8 +26,8 @@ def quat_normalize(q: np.ndarray) -> np.ndarray:
 
 def quat_multiply(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
     """Hamilton product q1 ⊗ q2 (apply q2 first, then q1)."""
-    w1, x1, y1, z1 = np.moveaxis(np.asarray(q1, dtype=float), -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(np.asarray(q2, dtype=float), -1, 0)
+    w1, x1, y1, z1 = _components(q1, 4)
+    w2, x2, y2, z2 = _components(q2, 4)
     return np.stack(
         [
             w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
@@ -37,7 +47,7 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit quaternions (..., 4)."""
-    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    w, x, y, z = _components(q, 4)
     return np.stack(
         [
             np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
@@ -81,7 +91,7 @@ def matrix_to_quat(R: np.ndarray) -> np.ndarray:
 
 def quat_from_rpy(rpy_rad: np.ndarray) -> np.ndarray:
     """Quaternions of roll-pitch-yaw angles (Drake's RollPitchYaw: R = Rz(y) Ry(p) Rx(r))."""
-    r, p, y = np.moveaxis(np.asarray(rpy_rad, dtype=float) / 2.0, -1, 0)
+    r, p, y = _components(np.asarray(rpy_rad, dtype=float) / 2.0, 3)
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
     return quat_normalize(
         np.stack(

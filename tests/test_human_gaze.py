@@ -191,6 +191,21 @@ def test_the_head_shares_large_gaze_shifts():
     assert abs(yaw_at(1.1) - yaw_at(0.95)) < 0.5 * expected
 
 
+def test_a_head_plan_given_its_neck_pivot_poses_the_head_bit_for_bit_the_same():
+    import dataclasses
+
+    from gaze_autonomy.human.head import neck_pivot_W
+
+    subject = make_subject(0, 1)
+    X_WH0 = (np.array([0.0, 0.0, 1.2]), np.array([1.0, 0.0, 0.0, 0.0]))
+    head = plan_head(X_WH0, EYE_H_M, X_WH0[0] + [[0.7, 0.3, -0.4], [0.6, -0.2, -0.5]],
+                     np.array([0.3, 1.2]), subject, np.random.default_rng(0))
+    given = dataclasses.replace(head, pivot_W=neck_pivot_W(head.p_W0, head.rpy0_rad))
+    for t in (np.array([0.0]), np.array([1.25]), np.linspace(0.0, 3.0, 40)):
+        for a, b in zip(head.pose(t), given.pose(t), strict=True):
+            assert np.array_equal(a, b)
+
+
 def test_the_tracker_is_as_good_and_as_bad_as_a_real_one(plans):
     accuracy = []
     for plan in plans:

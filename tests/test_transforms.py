@@ -64,3 +64,12 @@ def test_cross_gives_numpys_bits(ab):
     # Broadcasting over rows, as the gaze maths calls it (N, 3) x (3,).
     rows = np.stack([a, b, a + b])
     assert np.array_equal(tf.cross(rows, b), np.cross(rows, b))
+
+
+def test_quaternion_functions_refuse_arrays_of_the_wrong_width():
+    with pytest.raises(ValueError, match="4 components"):
+        tf.quat_to_matrix(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="4 components"):
+        tf.quat_multiply(np.zeros(4), np.zeros(5))
+    with pytest.raises(ValueError, match="3 components"):
+        tf.quat_from_rpy(np.zeros((1, 4)))

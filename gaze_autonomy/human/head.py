@@ -54,6 +54,8 @@ class HeadPlan:
     sway_rad: np.ndarray  # (3, F) roll/pitch/yaw amplitudes per frequency
     sway_hz: np.ndarray  # (F,)
     sway_phase: np.ndarray  # (6, F)
+    # neck_pivot_W(p_W0, rpy0_rad), when the caller has it already (the operator: every sample).
+    pivot_W: np.ndarray | None = None
 
     def pose(self, t_s: np.ndarray) -> Pose:
         """Head poses X_WH (N, 3), (N, 4) at times ``t_s`` (N,)."""
@@ -66,10 +68,16 @@ class HeadPlan:
         sway = np.einsum("nif,if->ni", np.sin(w[:, None, :] + self.sway_phase[None]), amps)
         rpy = self.rpy0_rad + sway[:, 3:] + np.stack([np.zeros_like(yaw), pitch, yaw], 1)
         q = quat_from_rpy(rpy)
-        q0 = quat_from_rpy(self.rpy0_rad)
-        pivot_W = self.p_W0 + quat_rotate(q0, NECK_PIVOT_H_M)
+        pivot_W = self.pivot_W if self.pivot_W is not None else neck_pivot_W(self.p_W0,
+                                                                             self.rpy0_rad)
         p = pivot_W - quat_rotate(q, np.broadcast_to(NECK_PIVOT_H_M, (len(t), 3))) + sway[:, :3]
         return p, q
+
+
+def neck_pivot_W(p_W0: np.ndarray, rpy0_rad: np.ndarray) -> np.ndarray:
+    """The neck pivot (3,) in the world for the nominal head pose (p_W0, rpy0): the point the
+    head turns about."""
+    return p_W0 + quat_rotate(quat_from_rpy(rpy0_rad), NECK_PIVOT_H_M)
 
 
 def plan_head(

@@ -30,6 +30,7 @@ alone, so a run is the same whatever else happens in the process, and state is a
 """
 
 import copy
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -74,6 +75,7 @@ from gaze_autonomy.human.head import (
     gaze_angles,
     head_turn_duration_s,
     head_turn_rad,
+    neck_pivot_W,
 )
 from gaze_autonomy.human.motion import min_jerk
 from gaze_autonomy.human.subjects import SubjectParams
@@ -237,6 +239,11 @@ class OperatorSetup:
         if body in self.names:
             return self.names.index(body)
         return len(self.names) if body == "table" else -1
+
+    @functools.cached_property
+    def neck_pivot_W(self) -> np.ndarray:
+        """The nominal head's neck pivot in the world (the head plan's, fixed for the run)."""
+        return neck_pivot_W(*self.head0)
 
 
 def step_rng(setup: OperatorSetup, k: int) -> np.random.Generator:
@@ -662,6 +669,7 @@ def _head_plan(setup: OperatorSetup, state: OperatorState) -> HeadPlan:
         d_pitch_rad=dp,
         turn_s=dur,
         **setup.sway,
+        pivot_W=setup.neck_pivot_W,
     )
 
 
