@@ -236,3 +236,20 @@ def test_the_tracker_is_as_good_and_as_bad_as_a_real_one(plans):
         assert abs(precision - plan.subject.precision_deg) < 0.25 * plan.subject.precision_deg
     # The paper's tracker: ~1.4 deg; head-mounted trackers in use 0.8-3 deg (FACTS.md).
     assert 0.8 <= np.mean(accuracy) <= 2.5
+
+
+def test_a_set_down_not_yet_planned_gives_no_table_look_ahead():
+    """The operator plans later primitives only as far as the world tells it: a set-down with
+    no spot chosen has no table looks, and locating 'the table' is then no look at all (it
+    raised in the closed loop's idle condition)."""
+    import numpy as np
+
+    from gaze_autonomy.human.gaze_model import _lookahead_looks
+    from gaze_autonomy.human.hands import PlannedPrimitive
+    from gaze_autonomy.recording.types import LabelSegment
+
+    now = PlannedPrimitive(LabelSegment(0.0, 1.0, "right", "move", "mug", "spoon"), "dominant", [])
+    later = PlannedPrimitive(LabelSegment(5.0, 6.0, "right", "set_down", "table", "spoon"),
+                             "dominant", [])
+    rng = np.random.default_rng(0)
+    assert _lookahead_looks([now, later], 0, 0.5, rng) is None

@@ -206,7 +206,12 @@ def _lookahead_looks(
     if not upcoming:
         return None
     name, p = upcoming[int(rng.integers(0, len(upcoming)))]
-    return [lk for lk in p.looks if lk.body == name] or _object_looks(name)
+    looks = [lk for lk in p.looks if lk.body == name]
+    if looks or name != "table":
+        return looks or _object_looks(name)
+    # A set-down whose spot is not chosen yet (the operator's later primitives, planned only as
+    # far as the world tells): no place on the table to locate, so no look-ahead this time.
+    return None
 
 
 def _lookback_looks(prims: list[PlannedPrimitive], i: int, t_s: float) -> list[Look] | None:
