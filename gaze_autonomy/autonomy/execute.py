@@ -91,6 +91,24 @@ def _finite_or_none(record: dict) -> dict:
             for k, v in record.items()}
 
 
+def add_executor(builder, station, handles, scenario: Scenario, config: ExecutorConfig,
+                 affordances=None) -> PrimitiveExecutor:
+    """A PrimitiveExecutor (its planner on ``scenario``'s planning world) added as "executor"
+    and wired to the station both ways: poses and arm, gripper and grasp state in; the arm's
+    desired state, the gripper and grasp commands out."""
+    planner = PrimitivePlanner(PlanningWorld(scenario), affordances or load_affordances(),
+                               config)
+    executor = builder.AddNamedSystem("executor", PrimitiveExecutor(planner, handles, config))
+    for source, sink in (("body_poses", "body_poses"), ("arm.state", "arm_state"),
+                         ("gripper.state", "gripper_state"), ("grasp.state", "grasp_state")):
+        builder.Connect(station.GetOutputPort(source), executor.GetInputPort(sink))
+    for source, sink in (("arm_desired_state", "arm.desired_state"),
+                         ("gripper_command", "gripper.command"),
+                         ("grasp_command", "grasp.command")):
+        builder.Connect(executor.GetOutputPort(source), station.GetInputPort(sink))
+    return executor
+
+
 def build_execute_diagram(scenario: Scenario, config: ExecutorConfig | None = None,
                           meshcat=None, affordances=None, safety_config=None):
     """Station + executor + safety monitor; returns ``(diagram, station, executor, handles)``."""
@@ -98,20 +116,7 @@ def build_execute_diagram(scenario: Scenario, config: ExecutorConfig | None = No
     builder = DiagramBuilder()
     station, handles = build_station(scenario, meshcat=meshcat)
     builder.AddNamedSystem("station", station)
-    planner = PrimitivePlanner(PlanningWorld(scenario), affordances or load_affordances(),
-                               config)
-    executor = builder.AddNamedSystem("executor", PrimitiveExecutor(planner, handles, config))
-    builder.Connect(station.GetOutputPort("body_poses"), executor.GetInputPort("body_poses"))
-    builder.Connect(station.GetOutputPort("arm.state"), executor.GetInputPort("arm_state"))
-    builder.Connect(station.GetOutputPort("gripper.state"),
-                    executor.GetInputPort("gripper_state"))
-    builder.Connect(station.GetOutputPort("grasp.state"), executor.GetInputPort("grasp_state"))
-    builder.Connect(executor.GetOutputPort("arm_desired_state"),
-                    station.GetInputPort("arm.desired_state"))
-    builder.Connect(executor.GetOutputPort("gripper_command"),
-                    station.GetInputPort("gripper.command"))
-    builder.Connect(executor.GetOutputPort("grasp_command"),
-                    station.GetInputPort("grasp.command"))
+    executor = add_executor(builder, station, handles, scenario, config, affordances)
     monitor = add_safety_monitor(builder, station, handles,
                                  executor.GetOutputPort("arm_desired_state"),
                                  safety_config or load_safety_config())

@@ -19,6 +19,7 @@ from gaze_autonomy.io_atomic import (
     write_bytes_atomic,
     write_text_atomic,
 )
+from gaze_autonomy.scene.commands import positive_seconds
 
 # The activity of the committed diagrams/ (the loop's structure does not depend on it).
 DIAGRAM_ACTIVITY = "powdered_drink"
@@ -154,16 +155,6 @@ def _cmd_diagram(args) -> int:
     return 0
 
 
-def _positive_seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"'{text}' is not a finite duration in seconds > 0")
-    return value
-
-
 def _probability(text: str) -> float:
     try:
         value = float(text)
@@ -190,7 +181,7 @@ def register(subparsers) -> None:
                         "with the dominant hand alone)")
     p.add_argument("--threshold", type=_probability,
                    help="the executor's trigger threshold (executor.yaml's)")
-    p.add_argument("--max-time", type=_positive_seconds, default=None,
+    p.add_argument("--max-time", type=positive_seconds, default=None,
                    help="simulated seconds before giving up (600)")
     p.add_argument("--meshcat", action="store_true", help="show it live in Drake's Meshcat")
     p.add_argument("--record", metavar="FILE.html", help="write a standalone HTML replay")

@@ -24,11 +24,10 @@ from pathlib import Path
 
 from pydrake.systems.framework import DiagramBuilder
 
-from gaze_autonomy.autonomy.config import load_affordances, load_executor_config
+from gaze_autonomy.autonomy.config import load_executor_config
+from gaze_autonomy.autonomy.execute import add_executor
 from gaze_autonomy.autonomy.executor import PrimitiveExecutor
-from gaze_autonomy.autonomy.primitives import PrimitivePlanner
 from gaze_autonomy.autonomy.safety import add_safety_monitor, load_safety_config
-from gaze_autonomy.autonomy.world import PlanningWorld
 from gaze_autonomy.errors import ConfigError, allowed
 from gaze_autonomy.features.systems import FeatureExtractor
 from gaze_autonomy.gaze.systems import GazeObjectSensor, GazeRayReconstructor
@@ -251,15 +250,7 @@ def _add_gaze(builder, parts: LoopParts) -> None:
 
 def _add_executor(builder, parts: LoopParts, config, safety_config) -> None:
     station, handles, op = parts.station, parts.handles, parts.operator
-    planner = PrimitivePlanner(PlanningWorld(parts.scenario), load_affordances(), config)
-    executor = builder.AddNamedSystem("executor", PrimitiveExecutor(planner, handles, config))
-    for source, sink in (("body_poses", "body_poses"), ("arm.state", "arm_state"),
-                         ("gripper.state", "gripper_state"), ("grasp.state", "grasp_state")):
-        builder.Connect(station.GetOutputPort(source), executor.GetInputPort(sink))
-    for source, sink in (("arm_desired_state", "arm.desired_state"),
-                         ("gripper_command", "gripper.command"),
-                         ("grasp_command", "grasp.command")):
-        builder.Connect(executor.GetOutputPort(source), station.GetInputPort(sink))
+    executor = add_executor(builder, station, handles, parts.scenario, config)
     parts.monitor = add_safety_monitor(
         builder, station, handles, executor.GetOutputPort("arm_desired_state"),
         safety_config or load_safety_config(), stop_to=executor.GetInputPort("safety_stop"),

@@ -113,7 +113,8 @@ def _cmd_models(args) -> int:
     return 0
 
 
-def _positive_seconds(text: str) -> float:
+def positive_seconds(text: str) -> float:
+    """An argparse type: a finite number of seconds > 0."""
     try:
         value = float(text)
     except ValueError:
@@ -132,7 +133,7 @@ def register(subparsers) -> None:
     p.add_argument("--meshcat", action="store_true", help="show it live in Drake's Meshcat")
     p.add_argument("--record", metavar="FILE.html", help="write a standalone HTML replay")
     p.add_argument(
-        "--duration", type=_positive_seconds, default=10.0, help="simulated seconds > 0 (10)"
+        "--duration", type=positive_seconds, default=10.0, help="simulated seconds > 0 (10)"
     )
     p.add_argument("--contacts", action="store_true", help="also draw contact forces")
     p.set_defaults(func=_cmd_view)
