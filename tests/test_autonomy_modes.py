@@ -175,3 +175,22 @@ def test_a_veto_while_armed_also_renormalises():
                 config, state=states[-1])
     assert after[0].mode == Mode.IDLE and after[0].vetoed == {REACH_MUG}
     assert after[-1].mode == Mode.ARMED and after[-1].candidate == REACH_SPOON
+
+
+def test_allowable_only_conditions_on_what_the_world_allows():
+    """With nothing in the gripper a 'manipulate pitcher' reading (0.8) cannot be done: with
+    ``allowable_only`` it counts as 0 and the reaches, renormalised (0.12 / 0.2 = 0.6 and
+    0.4), decide; without it the impossible pair is the one that fires (for the planner to
+    refuse) and the reach never does."""
+    config = ExecutorConfig(threshold=0.5, dwell_s=0.1, hysteresis=0.1, allowable_only=True)
+    manipulate = ("manipulate", "pitcher")
+    p = {manipulate: 0.8, ("reach", "pitcher_lid"): 0.12, REACH_MUG: 0.08}
+    stream = [(k * DT, p, {"disallowed": frozenset({manipulate})}) for k in range(20)]
+    fired = [s for s in run(stream, config) if s.mode == Mode.PLANNING]
+    assert fired and fired[0].active == ("reach", "pitcher_lid")
+    plain = ExecutorConfig(threshold=0.5, dwell_s=0.1, hysteresis=0.1)
+    fired_plain = [s.active for s in run(stream, plain) if s.mode == Mode.PLANNING]
+    assert set(fired_plain) == {manipulate}
+    # Nothing allowed at all: nothing fires (no division by zero).
+    nothing = [(k * DT, p, {"disallowed": frozenset(p)}) for k in range(20)]
+    assert set(modes(run(nothing, config))) == {Mode.IDLE}

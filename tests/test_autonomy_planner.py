@@ -115,3 +115,23 @@ def test_subverbs_come_from_the_affordance_table_and_the_state(planner):
     wrong = planner.plan(holding, PrimitiveRequest("manipulate", "pitcher", subverb="stir"))
     assert isinstance(wrong, Refusal) and "not allowed" in wrong.reason
     assert_within_limits(planner, holding, opened)
+
+
+@pytest.mark.parametrize("verb, target, held, refused", [
+    ("reach", "spoon", "", ""),
+    ("reach", "spoon", "pitcher_lid", "already holds"),
+    ("reach", "table", "", "cannot be grasped"),
+    ("move", "mug", "", "nothing is held"),
+    ("move", "mug", "spoon", ""),
+    ("move", "sponge", "spoon", "not in the affordance table"),
+    ("manipulate", "mug", "spoon", ""),
+    ("manipulate", "mug", "pitcher_lid", "not in the affordance table"),
+    ("set_down", "table", "spoon", ""),
+    ("set_down", "mug", "spoon", "table only"),
+    ("set_down", "spoon", "spoon", "the held object"),
+])
+def test_affordance_refusal_is_the_planners_rule(verb, target, held, refused):
+    """``AffordanceTable.refusal``: the executor's trigger (``allowable_only``) and the
+    planner's request check are one rule."""
+    reason = load_affordances().refusal(verb, target, held)
+    assert (refused in reason) if refused else reason == ""

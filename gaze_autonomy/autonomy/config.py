@@ -37,6 +37,11 @@ class ExecutorConfig:
     # After a veto the vetoed pair counts as 0 and the others are renormalised
     # (P(b | not a) = P(b) / (1 - P(a))) until it falls below threshold - hysteresis.
     renormalise_after_veto: bool = True
+    # The recogniser's pairs conditioned on what the arm can do now (``allowable_only``): pairs
+    # the world rules out (a reach with a full gripper; move, manipulate or set down with an
+    # empty one; a pair not in the affordance table) count as 0 and the rest are divided by
+    # 1 - their sum: P(b | allowable), the executor's knowledge of the world as a prior.
+    allowable_only: bool = False
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
     # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).
@@ -84,6 +89,29 @@ class AffordanceTable:
             if rule.held == held and target in rule.targets:
                 return list(rule.subverbs)
         return []
+
+    def refusal(self, verb: str, target: str, held: str, table: str = "table") -> str:
+        """Why (verb, target) cannot be done with ``held`` in the gripper ('' none: it can),
+        by what is held and this table alone (the planner checks the rest: reachability,
+        collisions). ``table``: the support surface's name."""
+        if verb == "reach":
+            if held:
+                return f"reach {target}: the gripper already holds '{held}'"
+            if target == table:
+                return "reach table: the table cannot be grasped"
+            return ""
+        if not held:
+            return f"{verb} {target}: nothing is held"
+        if target == held:
+            return f"{verb} {target}: that is the held object"
+        if verb == "set_down":
+            return "" if target == table else (
+                f"set_down {target}: objects are set down on the table only")
+        if verb == "move" and self.move_goal(held, target) is None:
+            return f"move {held} to {target}: not in the affordance table"
+        if verb == "manipulate" and not self.subverbs(held, target):
+            return f"manipulate {target} with {held}: not in the affordance table"
+        return ""
 
 
 def _load_typed(path: Path, schema: type, kind: str):

@@ -16,7 +16,7 @@ from pydrake.systems.framework import LeafSystem
 from gaze_autonomy.autonomy import postconditions
 from gaze_autonomy.autonomy.config import ExecutorConfig
 from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
-from gaze_autonomy.autonomy.primitives import Plan, PrimitivePlanner, PrimitiveRequest
+from gaze_autonomy.autonomy.primitives import TABLE, Plan, PrimitivePlanner, PrimitiveRequest
 from gaze_autonomy.autonomy.trajectory import JointState, JointTrajectory, plan_stop
 from gaze_autonomy.autonomy.world import WorldSnapshot
 from gaze_autonomy.errors import SceneError
@@ -238,6 +238,13 @@ class PrimitiveExecutor(LeafSystem):
         return pair_probabilities_by_name(self._probabilities.Eval(context),
                                           self._targets.Eval(context))
 
+    def _disallowed(self, probabilities: dict, held: str) -> frozenset:
+        """The pairs the gripper's content and the affordance table rule out now."""
+        if not self._config.allowable_only:
+            return frozenset()
+        refusal = self._planner.affordances.refusal
+        return frozenset(k for k in probabilities if refusal(k[0], k[1], held, TABLE))
+
     def _snapshot(self, context, state: ExecutorState, t: float) -> WorldSnapshot:
         X_WO, held, _, X_WG = self._observe(context)
         cmd = commanded(state, t)
@@ -300,6 +307,7 @@ class PrimitiveExecutor(LeafSystem):
             t_s=t, probabilities=probabilities, confirm=bool(buttons[0]), veto=bool(buttons[1]),
             stop=bool(buttons[2] or safety_stop), plan_ok=plan_ok, plan_reason=plan_reason,
             execution=execution, execution_reason=execution_reason, retargetable=retargetable,
+            disallowed=self._disallowed(probabilities, held),
         ), self._config)
         state = replace(state, modes=new_modes)
 

@@ -15,6 +15,10 @@ its probability stays at or above ``threshold - hysteresis`` and the other pairs
 that splits a lid and the pitcher it sits on 53 / 47 fires the first, is vetoed, and the
 second becomes ~1.
 
+With ``allowable_only`` the pairs the world rules out (``ModeInputs.disallowed``: what the
+gripper holds and the affordance table say cannot be done now) count as 0 and the rest are
+renormalised the same way, before anything else: the trigger sees P(pair | allowable).
+
 NaN probabilities count as 0 (no pair is above threshold), so bad input gives no motion.
 """
 
@@ -71,6 +75,8 @@ class ModeInputs:
     execution_reason: str = ""
     # Whether the running stage may be replanned toward a new reach target.
     retargetable: bool = False
+    # Pairs the world rules out now (used with ``allowable_only``).
+    disallowed: frozenset = frozenset()
 
 
 def _clean(probabilities: dict) -> dict:
@@ -113,6 +119,8 @@ def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig
 def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> ModeState:
     """The next mode state. Pure: no side effects, the same answer for the same arguments."""
     p = _clean(inputs.probabilities)
+    if config.allowable_only:
+        p = given_not(p, inputs.disallowed)
     t = inputs.t_s
     mode = state.mode
 

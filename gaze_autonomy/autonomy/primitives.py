@@ -267,18 +267,11 @@ class PrimitivePlanner:
                           f"{allowed([*names, TABLE])}")
         if not np.all(np.isfinite(snapshot.q)):
             raise _Refuse("the arm state is not finite")
-        held = snapshot.held
-        if request.verb == "reach":
-            if held:
-                raise _Refuse(f"reach {request.target}: the gripper already holds '{held}'")
-            if request.target == TABLE:
-                raise _Refuse("reach table: the table cannot be grasped")
-        elif not held:
-            raise _Refuse(f"{request.verb} {request.target}: nothing is held")
-        elif request.target == held:
-            raise _Refuse(f"{request.verb} {request.target}: that is the held object")
-        if request.verb == "set_down" and request.target != TABLE:
-            raise _Refuse(f"set_down {request.target}: objects are set down on the table only")
+        # What is held and the affordance table alone (the executor's trigger conditions on
+        # the same rule with ``allowable_only``).
+        reason = self.affordances.refusal(request.verb, request.target, snapshot.held, TABLE)
+        if reason:
+            raise _Refuse(reason)
 
     # --- building blocks ----------------------------------------------------------------------
     def _seeds(self, q_prev, q_start):
