@@ -31,7 +31,7 @@ COMMAND_MODULES = (
     "gaze_autonomy.human.commands",  # generate, replay
     "gaze_autonomy.evaluation.commands",  # stats, evaluate
     "gaze_autonomy.autonomy.commands",  # execute
-    "gaze_autonomy.recognition.commands",  # train, predict
+    "gaze_autonomy.recognition.commands",  # train, predict, calibrate
     "gaze_autonomy.loop.battery_commands",  # loop-eval
     "gaze_autonomy.bench",  # bench
 )

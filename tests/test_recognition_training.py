@@ -12,6 +12,8 @@ from gaze_autonomy.recognition.training import (
     CARD_FILE,
     WEIGHTS_FILE,
     TrainConfig,
+    calibrate,
+    calibrate_run,
     class_weights,
     load_run,
     save_run,
@@ -91,3 +93,50 @@ def test_the_inference_path_is_forward_in_eval_mode(run):
                                    torch.softmax(logits, -1).numpy(), atol=1e-7)
     n = model.n_params()
     assert 20_000 < n < 40_000  # LSTM 64 over 25 inputs, 3 × dense 30, 16 outputs
+
+
+def test_the_card_keeps_the_class_prior_and_calibrated_output_uses_it(run):
+    """The class-weighted network's output is balanced; ``calibrated`` multiplies the training
+    frequencies back in (docs/studies/loop_trigger)."""
+    ws, trained, out = run
+    labelled = ws.y[ws.y >= 0]
+    np.testing.assert_allclose(trained.class_prior, np.bincount(labelled, minlength=16)
+                               / len(labelled))
+    np.testing.assert_allclose(calibrate(np.array([[0.5, 0.5], [np.nan, np.nan]]),
+                                         np.array([0.75, 0.25])),
+                               [[0.75, 0.25], [np.nan, np.nan]])
+    X = ws.x(np.arange(40))
+    raw = trained.predict_proba(X)
+    cal = trained.predict_proba(X, calibrated=True)
+    np.testing.assert_allclose(cal, calibrate(raw, trained.class_prior), rtol=1e-6)
+    np.testing.assert_allclose(cal.sum(1), 1.0, atol=1e-5)
+    assert not np.allclose(cal, raw)
+    loaded = load_run(out)
+    np.testing.assert_allclose(loaded.class_prior, trained.class_prior, atol=1e-8)
+
+
+def test_a_card_without_the_prior_refuses_calibrated_output_until_calibrate_adds_it(
+        run, tiny_corpus, tmp_path):
+    import shutil
+
+    from gaze_autonomy.recognition.systems import ActionPrimitiveRecogniser
+
+    ws, trained, out = run
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    card = json.loads((old / CARD_FILE).read_text())
+    prior = card.pop("class_prior")
+    (old / CARD_FILE).write_text(json.dumps(card))
+    loaded = load_run(old)
+    assert loaded.class_prior is None
+    with pytest.raises(RecognitionError, match="gaze-autonomy calibrate"):
+        loaded.predict_proba(ws.x(np.arange(2)), calibrated=True)
+    with pytest.raises(RecognitionError, match="no class_prior"):
+        ActionPrimitiveRecogniser(loaded, calibrated=True)
+    ActionPrimitiveRecogniser(loaded)  # the paper's output needs no prior
+    calibrate_run(old, tiny_corpus)
+    np.testing.assert_allclose(load_run(old).class_prior, prior, atol=1e-8)
+    card["class_prior"] = [2 * p for p in prior]
+    (old / CARD_FILE).write_text(json.dumps(card))
+    with pytest.raises(RecognitionError, match="class_prior is .*summing to 1"):
+        load_run(old)

@@ -92,6 +92,7 @@ class LoopParts:
     # Callables ``(root_context) -> iterable of LoopEvent`` run_loop calls after every step
     # (faults acting on the world, e.g. the nudge, add theirs here).
     monitors: list = field(default_factory=list)
+    calibrated: bool = True
     diagram: object = None
 
     @property
@@ -116,7 +117,8 @@ def _add_recogniser(builder, parts: LoopParts) -> RecogniserToExecutor:
     trained = parts.trained
     extractor = builder.AddNamedSystem("features", FeatureExtractor(
         parts.activity.objects, parts.sensor_columns, trained.feature_config))
-    recogniser = builder.AddNamedSystem("recogniser", ActionPrimitiveRecogniser(trained))
+    recogniser = builder.AddNamedSystem("recogniser", ActionPrimitiveRecogniser(
+        trained, calibrated=parts.calibrated))
     adapter = builder.AddNamedSystem("recogniser_to_executor",
                                      RecogniserToExecutor(trained.class_names))
     for name in ("gaze_object_index", "goa", "goas", "gaze_valid"):
@@ -166,7 +168,7 @@ def build_loop_diagram(activity, trigger: str = "recogniser", seed: int = 0,
                        model_dir=None, meshcat=None, *, operator_index: int = 0, run: int = 0,
                        faults=(), operator_config=None, executor_config=None,
                        safety_config=None, overlays: bool = True,
-                       watch_recogniser: bool = False) -> LoopParts:
+                       watch_recogniser: bool = False, calibrated: bool = True) -> LoopParts:
     """The whole closed loop for ``activity`` (a shipped activity name or YAML path; it
     names its scenario), driven by ``trigger`` (:data:`TRIGGER_BUILDERS`).
 
@@ -175,7 +177,9 @@ def build_loop_diagram(activity, trigger: str = "recogniser", seed: int = 0,
     folder (default: ``models/recogniser_loop``, the dominant hand alone). ``meshcat``: the
     station's visualizer and the loop's overlays (``overlays=False`` leaves those out).
     ``watch_recogniser``: with another trigger, run the recogniser too (not driving anything:
-    its outputs can be logged beside the trigger's).
+    its outputs can be logged beside the trigger's). ``calibrated``: the recogniser's pair
+    probabilities under the training class frequencies (the card's ``class_prior``), not the
+    class-balanced softmax (``ActionPrimitiveRecogniser``; docs/studies/loop_trigger).
     """
     if trigger not in TRIGGERS:
         raise ConfigError(f"trigger '{trigger}': must be {allowed(TRIGGERS)}")
@@ -188,7 +192,7 @@ def build_loop_diagram(activity, trigger: str = "recogniser", seed: int = 0,
     operator = builder.AddNamedSystem("operator", SimulatedOperator.for_station(
         handles, act, seed, operator_index, run, operator_config))
     parts = LoopParts(act, scenario, trigger, seed, handles, station, operator,
-                      model_dir=model_dir, faults=tuple(faults))
+                      model_dir=model_dir, faults=tuple(faults), calibrated=calibrated)
     builder.Connect(station.GetOutputPort("body_poses"), operator.GetInputPort("body_poses"))
     builder.Connect(station.GetOutputPort("grasp.state"), operator.GetInputPort("grasp_state"))
 

@@ -1,4 +1,5 @@
-"""Subcommands of the recogniser: ``train`` (a run folder) and ``predict`` (over a recording)."""
+"""Subcommands of the recogniser: ``train`` (a run folder), ``predict`` (over a recording) and
+``calibrate`` (adds the class prior to a run trained before it was kept)."""
 
 import shlex
 from pathlib import Path
@@ -55,8 +56,19 @@ def _cmd_predict(args) -> int:
     return 0
 
 
+def _cmd_calibrate(args) -> int:
+    from gaze_autonomy.recognition.training import calibrate_run
+
+    prior = calibrate_run(Path(args.model), Path(args.data),
+                          Path(args.cache) if args.cache else None)
+    seen = int((prior > 0).sum())
+    print(f"wrote the class prior of {seen} seen classes into {args.model}/card.json "
+          f"(largest {prior.max():.3f}, smallest seen {prior[prior > 0].min():.4f})")
+    return 0
+
+
 def register(subparsers) -> None:
-    """Adds ``train`` and ``predict`` to the ``gaze-autonomy`` parser."""
+    """Adds ``train``, ``predict`` and ``calibrate`` to the ``gaze-autonomy`` parser."""
     p = subparsers.add_parser(
         "train",
         help="train the action-primitive recogniser on a folder of recordings",
@@ -108,3 +120,19 @@ def register(subparsers) -> None:
                         "(default: the recording's meta.activity)")
     p.add_argument("--out", required=True, help="CSV file to write")
     p.set_defaults(func=_cmd_predict)
+
+    p = subparsers.add_parser(
+        "calibrate",
+        help="add the training class frequencies to a recogniser run trained before they "
+             "were kept",
+        description=(
+            "Rebuilds the run's training windows from DIR as its card says (activities, "
+            "subjects, features, stride), checks them against the card's data fingerprint and "
+            "writes their class frequencies into card.json (class_prior), which calibrated "
+            "output (the closed loop's trigger) needs. The weights are not touched."
+        ),
+    )
+    p.add_argument("--model", required=True, help="recogniser run folder")
+    p.add_argument("--data", required=True, help="the recording@1 trials it was trained on")
+    p.add_argument("--cache", help="folder for cached per-trial features")
+    p.set_defaults(func=_cmd_calibrate)

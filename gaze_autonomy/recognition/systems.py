@@ -47,6 +47,10 @@ class ActionPrimitiveRecogniser(LeafSystem):
             classes; NaN when invalid.
 
     ``threads``: torch's process-wide thread count is set to it (None leaves it alone).
+    ``calibrated``: the pair probabilities are the network's class-balanced softmax turned
+    into the posterior under the training class frequencies (``TrainedRecogniser.
+    predict_proba(calibrated=True)``; the card's ``class_prior``): what a trigger threshold
+    needs. Off by default, the paper's output.
 
     State: discrete ``pair`` (C), ``history`` ((m + 1) · (4 + K) marginals, oldest first),
     ``verb`` (1), ``target`` (1), ``confidence`` (1); sampled every ``period_s`` from
@@ -60,8 +64,12 @@ class ActionPrimitiveRecogniser(LeafSystem):
         period_s: float = DEFAULT_PERIOD_S,
         offset_s: float = DEFAULT_RECOGNISER_OFFSET_S,
         threads: int | None = 1,
+        calibrated: bool = False,
     ):
         super().__init__()
+        if calibrated:
+            trained.require_prior()  # a clear error now, not at the first sample
+        self._calibrated = calibrated
         if threads is not None:
             import torch
 
@@ -111,7 +119,8 @@ class ActionPrimitiveRecogniser(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, offset_s, self._sample)
 
     def _probabilities(self, window: np.ndarray) -> np.ndarray:
-        return self._trained.predict_proba(window.reshape(self._shape))[0]
+        return self._trained.predict_proba(window.reshape(self._shape),
+                                           calibrated=self._calibrated)[0]
 
     def _sample(self, context, discrete_state) -> None:
         window = self._window.Eval(context)

@@ -14,6 +14,14 @@ A run folder holds ``model.safetensors`` (parameters only: nothing executes on l
 fingerprint, metrics, loss history, package version, the command, the weights' sha256) and
 ``loss.png``. :func:`load_run` checks the card's format and keys, the weights' hash and
 shapes, and — when asked — the feature config and activities, and says what differs.
+
+Calibration: the class weights make the network's softmax a class-balanced posterior (every
+class as if equally frequent), which is what the paper's per-class F1 asks for, but not a
+probability a trigger threshold can rest on: a window the training data would call 3:1 for
+"reach Object 1" over "reach Object 2" comes out near 50 / 50 when Object 2 is the rarer
+class. The card keeps the training windows' class frequencies (``class_prior``) and
+``predict_proba(..., calibrated=True)`` multiplies them back in (:func:`calibrate`); the
+closed loop's recogniser uses it (docs/studies/loop_trigger).
 """
 
 import hashlib
@@ -86,15 +94,22 @@ class TrainedRecogniser:
     n_windows: int = 0
     history: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
+    # (C,) the training windows' class frequencies (module docstring, "Calibration"); None
+    # for a card written before they were kept (``gaze-autonomy calibrate`` adds them).
+    class_prior: np.ndarray | None = None
 
     @property
     def class_names(self) -> tuple[str, ...]:
         return self.feature_config.class_names
 
-    def predict_proba(self, X: np.ndarray, batch: int = PREDICT_BATCH) -> np.ndarray:
-        """(N, C) float32 pair probabilities of raw windows X (N, w, F)."""
+    def predict_proba(self, X: np.ndarray, batch: int = PREDICT_BATCH,
+                      calibrated: bool = False) -> np.ndarray:
+        """(N, C) float32 pair probabilities of raw windows X (N, w, F); ``calibrated``: the
+        network's class-balanced output turned into the training frequencies' posterior
+        (:func:`calibrate`)."""
         import torch
 
+        prior = self.require_prior() if calibrated else None
         X = np.asarray(X, dtype=np.float32)
         _check_windows(X, self.feature_config)
         if self.model.training:  # eval() walks every submodule: not on each online step
@@ -105,7 +120,17 @@ class TrainedRecogniser:
                 x = torch.from_numpy(np.ascontiguousarray(X[s : s + batch]))
                 out.append(self.model.probabilities(x).numpy())
         n_classes = len(self.class_names)
-        return np.concatenate(out) if out else np.zeros((0, n_classes), np.float32)
+        probs = np.concatenate(out) if out else np.zeros((0, n_classes), np.float32)
+        return calibrate(probs, prior) if calibrated else probs
+
+    def require_prior(self) -> np.ndarray:
+        """The class prior, or a RecognitionError saying how to add it."""
+        if self.class_prior is None:
+            raise RecognitionError(
+                "the recogniser's card has no class_prior (trained before it was kept), so its "
+                "output cannot be calibrated; add it with `gaze-autonomy calibrate --model RUN "
+                "--data DIR` (the data it was trained on) or retrain")
+        return self.class_prior
 
     def predict_windows(self, windows: WindowSet, batch: int = PREDICT_BATCH) -> np.ndarray:
         """(N, C) pair probabilities of a WindowSet, gathered batch by batch."""
@@ -133,6 +158,33 @@ def _check_same_config(got: FeatureConfig, want: FeatureConfig, what: str) -> No
             f"{what} were made with another feature config than the model's: "
             + "; ".join(f"{k} {a} vs the model's {b}" for k, (a, b) in diff.items())
         )
+
+
+def class_prior(y: np.ndarray, n_classes: int) -> np.ndarray:
+    """(C,) the classes' frequencies among the labels ``y`` (the training windows')."""
+    counts = np.bincount(np.asarray(y, dtype=np.int64), minlength=n_classes).astype(float)
+    return counts / max(counts.sum(), 1.0)
+
+
+def calibrate(probs: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """Class-balanced probabilities (N, C) → the posterior under the training frequencies.
+
+    Trained with weights w_c ∝ 1 / n_c, the network's optimum is q(c|x) ∝ p(c|x) / π_c, so
+    p(c|x) ∝ q(c|x) · π_c (the prior adjustment of Saerens, Latinne & Decaestecker 2002).
+    NaN rows (invalid input) stay NaN."""
+    p = np.asarray(probs, dtype=np.float64) * np.asarray(prior, dtype=np.float64)
+    total = p.sum(axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(total > 0, p / total, np.nan)
+    return out.astype(np.float32)
+
+
+def training_labels(windows: WindowSet, train_config: TrainConfig) -> WindowSet:
+    """The windows ``train`` fits: the labelled ones, every ``window_stride``-th."""
+    labelled = windows.subset(windows.y >= 0)
+    if train_config.window_stride > 1:
+        labelled = labelled.subset(np.arange(len(labelled)) % train_config.window_stride == 0)
+    return labelled
 
 
 def class_weights(y: np.ndarray, n_classes: int) -> np.ndarray:
@@ -168,9 +220,7 @@ def train(
 
     train_config.validate()
     _check_same_config(windows.config, feature_config, "the windows")
-    labelled = windows.subset(windows.y >= 0)
-    if train_config.window_stride > 1:
-        labelled = labelled.subset(np.arange(len(labelled)) % train_config.window_stride == 0)
+    labelled = training_labels(windows, train_config)
     if len(labelled) == 0:
         raise RecognitionError("no labelled windows to train on")
     torch.set_num_threads(train_config.threads)
@@ -238,6 +288,7 @@ def train(
         data_fingerprint=windows.fingerprint,
         n_windows=n,
         history=history,
+        class_prior=class_prior(labelled.y, n_classes),
     )
     trained.metrics = {
         "train_s": seconds,
@@ -293,7 +344,8 @@ def card_of(trained: TrainedRecogniser, command: str = "", extra: dict | None = 
         "metrics": trained.metrics | (extra or {}),
         "history": trained.history,
         "command": command,
-    }
+    } | ({} if trained.class_prior is None else {"class_prior": [
+        round(float(v), 8) for v in trained.class_prior]})
 
 
 def _parameters(model) -> dict:
@@ -529,7 +581,24 @@ def load_run(
         n_windows=card["n_windows"],
         history=card["history"],
         metrics=card["metrics"],
+        class_prior=_card_prior(card, where, mask.numpy()),
     )
+
+
+def _card_prior(card: dict, where: str, mask: np.ndarray) -> np.ndarray | None:
+    """The card's optional class_prior: C frequencies, > 0 exactly on the seen classes."""
+    if "class_prior" not in card:
+        return None
+    v = card["class_prior"]
+    c = len(mask)
+    ok = isinstance(v, list) and len(v) == c and all(
+        isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+    a = np.asarray(v, dtype=np.float64) if ok else None
+    if (a is None or not np.all(np.isfinite(a)) or np.any(a < 0)
+            or abs(a.sum() - 1.0) > 1e-4 or not np.array_equal(a > 0, mask)):
+        raise _field_error(where, "class_prior", v, f"a list of {c} frequencies summing to 1, "
+                           "> 0 exactly where class_mask is true")
+    return a
 
 
 def resolve_activity_specs(spec: str | list[str]) -> list[str]:
@@ -587,3 +656,32 @@ def summarize_run(trained: TrainedRecogniser, out_dir: Path) -> str:
         f"target {m['train_accuracy_target']:.3f}\nwrote {out_dir}/ ({WEIGHTS_FILE}, "
         f"{CARD_FILE}, {LOSS_PLOT_FILE})"
     )
+
+
+def calibrate_run(run_dir: Path, data_dir: Path, cache_dir: Path | None = None,
+                  progress: bool = True) -> np.ndarray:
+    """Adds the class prior to a run whose card lacks it (trained before it was kept): the
+    training windows are rebuilt from ``data_dir`` as the card says (activities, subjects,
+    features, stride), checked against the card's data fingerprint, and their class
+    frequencies written into the card (atomically; the weights are not touched)."""
+    from gaze_autonomy.features.dataset import load_trials, windows
+
+    run_dir = Path(run_dir)
+    trained = load_run(run_dir)
+    card = read_card(run_dir)
+    where = str(run_dir / CARD_FILE)
+    subjects = trained.metrics.get("subjects")
+    trials = load_trials(Path(data_dir), list(trained.activities), trained.feature_config,
+                         subjects=subjects, cache_dir=cache_dir, progress=progress)
+    ws = windows(trials, trained.feature_config)
+    if ws.fingerprint != trained.data_fingerprint:
+        raise RecognitionError(
+            f"{where}: data_fingerprint is {trained.data_fingerprint[:12]}…; {data_dir} "
+            f"(subjects {allowed(subjects or ['all'])}) gives {ws.fingerprint[:12]}…; expected "
+            "the data the model was trained on")
+    labelled = training_labels(ws, trained.train_config)
+    prior = class_prior(labelled.y, len(trained.class_names))
+    card["class_prior"] = [round(float(v), 8) for v in prior]
+    _card_prior(card, where, np.asarray(card["class_mask"], dtype=bool))
+    write_text_atomic(run_dir / CARD_FILE, json.dumps(card, indent=2) + "\n")
+    return prior

@@ -1,0 +1,142 @@
+"""Trigger rules scored on recorded closed-loop streams (``streams.py``).
+
+The executor's own mode machine (``autonomy.modes.advance``) is fed each stream's recogniser
+probabilities (60 Hz), with the gripper's content for ``allowable_only``. A fire that matches
+the operator's intent is taken as done at once; a wrong one is vetoed after the operator's
+reaction time (``VETO_AFTER_S``), as the loop's operator does, so ``renormalise_after_veto``
+acts as it would. Open loop: the world does not change with the replayed fires (it changes
+with the intent trigger's, which the streams were recorded under), so the figures rank rules
+rather than predict the battery.
+
+Per rule: over the intended primitives (stretches with one intent, outside idle), the share
+whose first fire is right, the share with a right fire at all, wrong fires per primitive and
+the median latency from onset to the right fire; over idle gaze, fires per minute.
+
+    python docs/studies/loop_trigger/replay.py --streams STREAMS \
+        --out docs/studies/loop_trigger/results.json
+"""
+
+import argparse
+import itertools
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from gaze_autonomy.autonomy.config import load_affordances, load_executor_config
+from gaze_autonomy.autonomy.executor import pair_probabilities_by_name
+from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
+from gaze_autonomy.io_atomic import write_text_atomic
+from gaze_autonomy.loop.signals import TABLE
+from gaze_autonomy.recognition.predict import default_loop_model_dir
+from gaze_autonomy.recognition.training import calibrate, load_run
+
+VETO_AFTER_S = 0.6  # the operator's veto reaction (human/operator: reaction time + press)
+
+
+def load_stream(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def replay(stream: dict, config, affordances) -> list[tuple[float, tuple, bool]]:
+    """The fires of ``config`` on ``stream``: (t_s, (verb, target), right)."""
+    state, fires, veto_at = ModeState(), [], None
+    refusal = affordances.refusal
+    for i, t in enumerate(stream["t_s"]):
+        p = pair_probabilities_by_name(stream["pair"][i], tuple(stream["slots"][i]))
+        held = str(stream["held"][i])
+        disallowed = frozenset(k for k in p if refusal(k[0], k[1], held, TABLE))
+        intent = (str(stream["intent_verb"][i]), str(stream["intent_target"][i]))
+        extra = {}
+        if state.mode == Mode.PLANNING:
+            extra["plan_ok"] = True
+        elif state.mode == Mode.EXECUTING:
+            if veto_at is None:
+                extra["execution"] = "finished"
+            elif t >= veto_at:
+                extra["veto"], veto_at = True, None
+        new = advance(state, ModeInputs(t_s=float(t), probabilities=p, disallowed=disallowed,
+                                        **extra), config)
+        if new.mode == Mode.PLANNING and state.mode != Mode.PLANNING:
+            right = new.active == intent and not bool(stream["idle"][i])
+            fires.append((float(t), new.active, right, bool(stream["idle"][i]), intent))
+            veto_at = None if right else float(t) + VETO_AFTER_S
+        state = new
+    return fires
+
+
+def segments(stream: dict):
+    """(onset_s, end_s, intent) of each stretch with one intent outside idle."""
+    key = [(v, g) if v and not idle else None for v, g, idle in
+           zip(stream["intent_verb"], stream["intent_target"], stream["idle"], strict=True)]
+    t = stream["t_s"]
+    out, i = [], 0
+    for k, group in itertools.groupby(range(len(key)), key=lambda j: key[j]):
+        idx = list(group)
+        if k is not None:
+            out.append((float(t[idx[0]]), float(t[idx[-1]]), (str(k[0]), str(k[1]))))
+        i += len(idx)
+    return out
+
+
+def score(streams: list[dict], config, affordances) -> dict:
+    first_right = any_right = n_seg = wrong = 0
+    latency, idle_fires, idle_s = [], 0, 0.0
+    for stream in streams:
+        fires = replay(stream, config, affordances)
+        dt = np.diff(stream["t_s"], append=stream["t_s"][-1])
+        idle_s += float(dt[stream["idle"]].sum())
+        idle_fires += sum(1 for f in fires if f[3])
+        for onset, end, intent in segments(stream):
+            inside = [f for f in fires if onset <= f[0] <= end and not f[3]]
+            n_seg += 1
+            first_right += bool(inside) and inside[0][2]
+            right = [f for f in inside if f[2]]
+            any_right += bool(right)
+            wrong += sum(1 for f in (inside[:inside.index(right[0])] if right else inside))
+            if right:
+                latency.append((right[0][0] - onset) * 1e3)
+    return {
+        "primitives": n_seg,
+        "first_fire_right": round(first_right / max(n_seg, 1), 3),
+        "right_fire": round(any_right / max(n_seg, 1), 3),
+        "wrong_before_right_per_primitive": round(wrong / max(n_seg, 1), 2),
+        "latency_ms_median": round(float(np.median(latency)), 0) if latency else None,
+        "idle_min": round(idle_s / 60.0, 2),
+        "idle_fires_per_min": round(idle_fires / max(idle_s / 60.0, 1e-9), 2),
+    }
+
+
+# (name, calibrated, executor config changes)
+RULES = (
+    ("balanced", False, {}),
+    ("balanced+allowable", False, {"allowable_only": True}),
+    ("calibrated", True, {}),
+    ("calibrated+allowable", True, {"allowable_only": True}),
+)
+GRID = {"threshold": (0.5, 0.6, 0.7, 0.8), "dwell_s": (0.25, 0.5, 1.0)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--streams", type=Path, required=True)
+    ap.add_argument("--out", type=Path, required=True)
+    args = ap.parse_args()
+    paths = sorted(args.streams.glob("*.npz"))
+    streams = [load_stream(p) for p in paths]
+    base, affordances = load_executor_config(), load_affordances()
+    results = {"streams": [p.name for p in paths], "veto_after_s": VETO_AFTER_S, "rules": {}}
+    for name, change in RULES.items():
+        for threshold, dwell in itertools.product(*GRID.values()):
+            config = replace(base, **change, threshold=threshold, dwell_s=dwell,
+                             hysteresis=min(base.hysteresis, threshold - 0.05))
+            key = f"{name} threshold={threshold:g} dwell_s={dwell:g}"
+            results["rules"][key] = score(streams, config, affordances)
+            print(key, results["rules"][key], flush=True)
+    write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
