@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gaze_autonomy import cli
-from gaze_autonomy.errors import UsageError
+from gaze_autonomy.errors import ConfigError, UsageError
 from gaze_autonomy.loop.battery import (
     Job,
     battery_jobs,
@@ -299,3 +299,39 @@ def test_the_idle_condition_s_operator_idles_before_every_primitive():
     config = idle_operator_config()
     config.validate()
     assert config.idle_probability == 1.0 and IDLE_RUN_S >= 120.0
+
+
+def test_an_executor_config_is_part_of_a_finished_run(tmp_path):
+    """--executor-config: every run goes to the runner with it and records it; a battery
+    asked with another config (or none) runs them all again; a bad file is refused first."""
+    from gaze_autonomy.autonomy.config import DEFAULT_EXECUTOR_CONFIG
+
+    class ConfigLoop(FakeLoop):
+        def __call__(self, job, max_time_s, executor_config=None):
+            self.configs = getattr(self, "configs", []) + [executor_config]
+            return super().__call__(job, max_time_s)
+
+    confirm = tmp_path / "confirm.yaml"
+    confirm.write_text(DEFAULT_EXECUTOR_CONFIG.read_text().replace(
+        "confirm_required: false", "confirm_required: true"))
+    out = tmp_path / "battery"
+    first = ConfigLoop()
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=first,
+              progress=False, executor_config=confirm)
+    assert first.configs == [confirm, confirm]
+    run = json.loads((out / "runs" / "powdered_drink__seed0__recogniser__none.json").read_text())
+    assert run["battery"]["executor_config"] == str(confirm.resolve())
+    assert "--executor-config" in json.loads((out / "loop.json").read_text())["command"]
+    same = ConfigLoop()
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=same,
+              progress=False, executor_config=confirm)
+    assert same.calls == []
+    plain = ConfigLoop()
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=plain,
+              progress=False)
+    assert len(plain.calls) == 2 and plain.configs == [None, None]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("threshold: 7\n")
+    with pytest.raises(ConfigError, match="threshold"):
+        loop_eval(tmp_path / "z", runner=FakeLoop(), executor_config=bad)
+    assert not (tmp_path / "z").exists()

@@ -174,14 +174,20 @@ def idle_operator_config():
     return OperatorConfig(idle_probability=1.0)
 
 
-def run_job_with_loop(job: Job, max_time_s: float | None, model_dir: Path | None = None):
+def run_job_with_loop(job: Job, max_time_s: float | None, model_dir: Path | None = None,
+                      executor_config: Path | None = None):
     """The default runner: ``loop.run.run_loop`` for the job (its activity, trigger, operator
     seed, faults, time cap: None is the loop's own; the recogniser's run folder, None: the
     loop's default model); (LoopRun, operator samples). The ``idle`` condition runs the
-    :func:`idle_operator_config` operator for at most IDLE_RUN_S."""
+    :func:`idle_operator_config` operator for at most IDLE_RUN_S. ``executor_config``: an
+    executor YAML instead of autonomy/config/executor.yaml."""
     from gaze_autonomy.loop.run import run_loop
 
     options = {}
+    if executor_config is not None:
+        from gaze_autonomy.autonomy.config import load_executor_config
+
+        options["executor_config"] = load_executor_config(executor_config)
     if IDLE in job.faults:
         options["operator_config"] = idle_operator_config()
         max_time_s = min(max_time_s or IDLE_RUN_S, IDLE_RUN_S)
@@ -201,10 +207,16 @@ def _model_of(model_dir: Path | None) -> Path:
     return Path(model_dir or default_loop_model_dir()).resolve()
 
 
+def _config_key(executor_config: Path | None) -> str | None:
+    return str(Path(executor_config).resolve()) if executor_config is not None else None
+
+
 def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None,
-                      model_dir: Path | None = None) -> LoopRun | None:
-    """The job's run on disk if it is there, readable, of this job, this time cap and (a
-    recogniser run that names its model) this model; else None (it is to be run)."""
+                      model_dir: Path | None = None,
+                      executor_config: Path | None = None) -> LoopRun | None:
+    """The job's run on disk if it is there, readable, of this job, this time cap, this
+    executor config and (a recogniser run that names its model) this model; else None (it is
+    to be run)."""
     path = run_path(out_dir, job)
     if not path.is_file():
         return None
@@ -217,6 +229,8 @@ def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None,
     if spec != (job.scenario, job.seed, job.trigger, job.faults):
         return None
     if d.get("battery", {}).get("max_time_s") != max_time_s:
+        return None
+    if d.get("battery", {}).get("executor_config") != _config_key(executor_config):
         return None
     if job.trigger == "recogniser" and run.model and Path(run.model).resolve() != _model_of(
             model_dir):
@@ -237,7 +251,8 @@ def _save_samples(path: Path, samples) -> None:
 
 
 def execute_job(job: Job, out_dir: Path, max_time_s: float | None,
-                runner: Callable = run_job_with_loop) -> str:
+                runner: Callable = run_job_with_loop,
+                executor_config: Path | None = None) -> str:
     """Runs one job and writes its files (samples first, then the run); on an exception
     writes ``runs/<key>.error.txt`` instead. Returns 'done' or 'error'. Runs in a worker."""
     out_dir = Path(out_dir)
@@ -251,6 +266,7 @@ def execute_job(job: Job, out_dir: Path, max_time_s: float | None,
         _save_samples(out_dir / SAMPLES_DIR / f"{job.key}.npz", samples)
     d = run.to_json()
     d["battery"] = {"key": job.key, "max_time_s": max_time_s,
+                    "executor_config": _config_key(executor_config),
                     "samples": f"{SAMPLES_DIR}/{job.key}.npz" if samples is not None else None}
     write_text_atomic(run_path(out_dir, job), json.dumps(d, indent=1))
     error_path.unlink(missing_ok=True)
@@ -260,10 +276,12 @@ def execute_job(job: Job, out_dir: Path, max_time_s: float | None,
 def run_battery(out_dir: Path, jobs: Sequence[Job], processes: int = 1,
                 max_time_s: float | None = None, runner: Callable = run_job_with_loop,
                 progress: bool = True, corpus_dir: Path | None = None,
-                command: str = "", model_dir: Path | None = None) -> dict:
+                command: str = "", model_dir: Path | None = None,
+                executor_config: Path | None = None) -> dict:
     """Runs the jobs not yet on disk (``processes`` at a time, spawned workers), then writes
     ``loop.json`` and the report from every finished run of ``jobs``; returns the summary.
-    ``model_dir``: the recogniser trigger's run folder (None: the loop's default)."""
+    ``model_dir``: the recogniser trigger's run folder (None: the loop's default);
+    ``executor_config``: an executor YAML for every run (None: the shipped one)."""
     import functools
 
     from tqdm import tqdm
@@ -271,13 +289,16 @@ def run_battery(out_dir: Path, jobs: Sequence[Job], processes: int = 1,
     out_dir = check_output_dir(Path(out_dir), "--out")
     if model_dir is not None:
         runner = functools.partial(runner, model_dir=Path(model_dir))
-    pending = [j for j in jobs if load_finished_run(out_dir, j, max_time_s, model_dir) is None]
+    if executor_config is not None:
+        runner = functools.partial(runner, executor_config=Path(executor_config))
+    pending = [j for j in jobs
+               if load_finished_run(out_dir, j, max_time_s, model_dir, executor_config) is None]
     bar = tqdm(total=len(jobs), initial=len(jobs) - len(pending), desc="loop-eval",
                unit="run", disable=not progress)
     if processes <= 1:
         for job in pending:
             bar.set_postfix_str(job.key)
-            execute_job(job, out_dir, max_time_s, runner)
+            execute_job(job, out_dir, max_time_s, runner, executor_config)
             bar.update()
     else:
         import multiprocessing
@@ -285,24 +306,26 @@ def run_battery(out_dir: Path, jobs: Sequence[Job], processes: int = 1,
 
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(processes, mp_context=context) as pool:
-            futures = [pool.submit(execute_job, j, out_dir, max_time_s, runner) for j in pending]
+            futures = [pool.submit(execute_job, j, out_dir, max_time_s, runner, executor_config)
+                       for j in pending]
             for future in as_completed(futures):
                 future.result()
                 bar.update()
     bar.close()
-    return write_summary(out_dir, jobs, max_time_s, corpus_dir, command, model_dir)
+    return write_summary(out_dir, jobs, max_time_s, corpus_dir, command, model_dir,
+                         executor_config)
 
 
 def write_summary(out_dir: Path, jobs: Sequence[Job], max_time_s: float | None = None,
                   corpus_dir: Path | None = None, command: str = "",
-                  model_dir: Path | None = None) -> dict:
+                  model_dir: Path | None = None, executor_config: Path | None = None) -> dict:
     """``loop.json`` and the report from the finished runs of ``jobs`` on disk."""
     from gaze_autonomy.loop.report import eye_movements, write_report
 
     out_dir = Path(out_dir)
     runs, missing, errors = [], [], []
     for job in jobs:
-        run = load_finished_run(out_dir, job, max_time_s, model_dir)
+        run = load_finished_run(out_dir, job, max_time_s, model_dir, executor_config)
         if run is not None:
             runs.append(run)
         else:
@@ -519,7 +542,8 @@ def loop_eval(out_dir: Path, scenarios: str = "all", seeds: int = 1, first_seed:
               triggers: str = "intent,dwell,recogniser", faults: str = CLEAN,
               processes: int = 1, max_time_s: float | None = None,
               corpus_dir: Path | None = None, run: bool = True, progress: bool = True,
-              runner: Callable = run_job_with_loop, model_dir: Path | None = None) -> dict:
+              runner: Callable = run_job_with_loop, model_dir: Path | None = None,
+              executor_config: Path | None = None) -> dict:
     """``gaze-autonomy loop-eval``: checks every option before any run, builds the jobs, runs
     those not yet on disk (``run=False``: none) and writes ``loop.json`` and the report."""
     if seeds < 1 or first_seed < 0:
@@ -537,6 +561,10 @@ def loop_eval(out_dir: Path, scenarios: str = "all", seeds: int = 1, first_seed:
         from gaze_autonomy.recognition.training import load_run
 
         load_run(Path(model_dir))  # a bad run folder refused now, not at the first recogniser run
+    if executor_config is not None:
+        from gaze_autonomy.autonomy.config import load_executor_config
+
+        load_executor_config(Path(executor_config))  # refused now, before any run
     check_output_dir(Path(out_dir), "--out")
     jobs = battery_jobs(parse_scenarios(scenarios), range(first_seed, first_seed + seeds),
                         parse_triggers(triggers), parse_fault_conditions(faults))
@@ -545,11 +573,13 @@ def loop_eval(out_dir: Path, scenarios: str = "all", seeds: int = 1, first_seed:
                + f" --triggers {triggers} --faults {faults}"
                + (f" --max-time-s {max_time_s:g}" if max_time_s else "")
                + (f" --model {model_dir}" if model_dir else "")
+               + (f" --executor-config {executor_config}" if executor_config else "")
                + (f" --corpus {corpus_dir}" if corpus_dir else "") + f" --out {out_dir}")
     if not run:
-        return write_summary(Path(out_dir), jobs, max_time_s, corpus_dir, command, model_dir)
+        return write_summary(Path(out_dir), jobs, max_time_s, corpus_dir, command, model_dir,
+                             executor_config)
     return run_battery(Path(out_dir), jobs, processes, max_time_s, runner, progress,
-                       corpus_dir, command, model_dir)
+                       corpus_dir, command, model_dir, executor_config)
 
 
 def format_summary(summary: dict) -> str:

@@ -13,7 +13,7 @@ def _cmd_loop_eval(args) -> int:
         args.out, scenarios=args.scenarios, seeds=args.seeds, first_seed=args.first_seed,
         triggers=args.triggers, faults=args.faults, processes=args.processes,
         max_time_s=args.max_time_s, corpus_dir=args.corpus, run=not args.report_only,
-        progress=not args.quiet, model_dir=args.model)
+        progress=not args.quiet, model_dir=args.model, executor_config=args.executor_config)
     print(format_summary(summary))
     print(f"wrote {Path(args.out) / 'loop.json'} and {Path(args.out) / 'report.md'}")
     return 0
@@ -43,6 +43,10 @@ def register(subparsers) -> None:
     p.add_argument("--model", type=Path, default=None,
                    help="the recogniser trigger's run folder (default: the loop's own, "
                    "models/recogniser_loop)")
+    p.add_argument("--executor-config", type=Path, default=None,
+                   help="an executor YAML (threshold, dwell, confirm, ...) for every run "
+                   "(default: autonomy/config/executor.yaml); a run made with another config "
+                   "is run again")
     p.add_argument("--corpus", type=Path, default=None,
                    help="a corpus folder: its eye movements go beside the operator's")
     p.add_argument("--report-only", action="store_true",

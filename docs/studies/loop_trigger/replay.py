@@ -119,21 +119,36 @@ RULES = (
 GRID = {"threshold": (0.5, 0.6, 0.7, 0.8), "dwell_s": (0.25, 0.5, 1.0)}
 
 
+def calibrated(stream: dict, prior: np.ndarray) -> dict:
+    """``stream`` with its pair probabilities calibrated (the adapter's verb-major verb × slot
+    order is the card's class order)."""
+    return stream | {"pair": calibrate(stream["pair"], prior).astype(float)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--streams", type=Path, required=True)
+    ap.add_argument("--model", type=Path, help="the recogniser the streams were recorded "
+                    "with (default: models/recogniser_loop), for its class prior")
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args()
     paths = sorted(args.streams.glob("*.npz"))
     streams = [load_stream(p) for p in paths]
+    model = args.model or default_loop_model_dir()
+    if any(Path(str(s["model"])).resolve() != Path(model).resolve() for s in streams):
+        raise SystemExit(f"--model {model}: the streams were recorded with "
+                         f"{sorted({str(s['model']) for s in streams})}")
+    prior = load_run(model).require_prior()
     base, affordances = load_executor_config(), load_affordances()
-    results = {"streams": [p.name for p in paths], "veto_after_s": VETO_AFTER_S, "rules": {}}
-    for name, change in RULES.items():
+    results = {"streams": [p.name for p in paths], "model": str(model),
+               "veto_after_s": VETO_AFTER_S, "rules": {}}
+    for name, calibrate_it, change in RULES:
+        use = [calibrated(s, prior) for s in streams] if calibrate_it else streams
         for threshold, dwell in itertools.product(*GRID.values()):
             config = replace(base, **change, threshold=threshold, dwell_s=dwell,
                              hysteresis=min(base.hysteresis, threshold - 0.05))
             key = f"{name} threshold={threshold:g} dwell_s={dwell:g}"
-            results["rules"][key] = score(streams, config, affordances)
+            results["rules"][key] = score(use, config, affordances)
             print(key, results["rules"][key], flush=True)
     write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
 
