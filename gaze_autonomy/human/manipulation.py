@@ -41,7 +41,6 @@ ABOVE_RIM_M = 0.03
 # Lids: height of a lid above its seat as it arrives to close / when it is off (m).
 LID_APPROACH_M = 0.08
 LID_OFF_M = 0.09
-DIP_TUBE_M = 0.12
 THREAD_PITCH_M = 0.002
 TWISTS = 3
 TWIST_RAD = np.deg2rad(120.0)
@@ -105,6 +104,11 @@ def _spec(name):
     from gaze_autonomy.scene.catalogue import object_spec
 
     return object_spec(name)
+
+
+def _dip_tube_m(name) -> float:
+    """The dip tube of a sprayer head (the catalogue's ``dip_tube_length``; 0 for none)."""
+    return float(_spec(name).dims_m.get("dip_tube_length", 0.0))
 
 
 def seat_pose(lid: str, host: str, X_W_host: Pose, X_W_lid: Pose) -> Pose:
@@ -188,7 +192,7 @@ def start_pose(
     if subverb == "close":
         return raised(seat_pose(held, target, X_W_target, X_W_held), LID_APPROACH_M)
     if subverb == "insert":
-        return raised(seat_pose(held, target, X_W_target, X_W_held), DIP_TUBE_M)
+        return raised(seat_pose(held, target, X_W_target, X_W_held), _dip_tube_m(held))
     if subverb == "pour":
         toward = horizontal(centre - X_W_held[0])
         p_OF, _ = pivot_point(held)
@@ -273,7 +277,8 @@ def manipulation(
         return keyframes(fr, poses), subverb == "screw"
     if subverb == "lift":
         X1 = rotated(
-            raised(X0, DIP_TUBE_M * j(0.9, 1.1)), np.cross(UP, ws.forward), np.deg2rad(j(-6, 6))
+            raised(X0, _dip_tube_m(held) * j(0.9, 1.1)), np.cross(UP, ws.forward),
+            np.deg2rad(j(-6, 6))
         )
         return keyframes([0.0, 1.0], [X0, X1]), False
     if subverb == "insert":

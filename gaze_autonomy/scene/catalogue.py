@@ -454,6 +454,12 @@ def _spray_bottle_cap() -> ObjectSpec:
         trigger_half_depth=0.0050,
         trigger_half_width=0.0080,
         trigger_bottom_z=0.0180,
+        # The dip tube a trigger sprayer draws through (not in the mesh): lifting the head
+        # off the bottle means drawing this much tube out first (the person's "lift";
+        # inserting it back starts this high above the seat). The executor's lift raises the
+        # head LIFT_OFF_M only (5 cm, issue 8: the simulated head has no tube), which the
+        # operator, expecting the tube out, sees done only after its patience.
+        dip_tube_length=0.12,
     )
     grasp_z = (d["head_bottom_z"] + d["height"]) / 2 - 0.004
     frames = _by_name(

@@ -2,11 +2,12 @@
 # ExecutorConfig). Probabilities are the recogniser's pair probabilities (or the product of
 # its verb and target marginals).
 # A pair arms when its probability stays >= threshold for dwell_s ...
-# 0.5, from the held-out corpus subjects (s03, s10, loop input, models/recogniser_loop;
-# docs/studies/loop_model): the top pair is right in 61 % of the steps where it reaches 0.5
-# (65 % of labelled steps get there), 78 % at 0.6 (40 %), 86 % at 0.7 (30 %). At 0.6 the
-# closed loop's first powdered-drink reach never fires (the lid on its pitcher splits 53 / 47);
-# at 0.5 the first fires, and a veto makes the other one fire (renormalise_after_veto).
+# 0.5, from the held-out corpus subjects (s03, s10, loop input, models/recogniser_loop with its
+# output calibrated to the training class frequencies, as the closed loop runs it;
+# docs/studies/loop_trigger): the top pair is right in 74 % of the steps where it reaches 0.5
+# (63 % of labelled steps get there), 78 % at 0.6 (53 %), 80 % at 0.7 (43 %). Replayed on the
+# recogniser's output recorded in closed loop (other operators than the battery's), 0.5 with a
+# 0.25 s dwell fires the intended pair for 89 % of the primitives, 0.6 / 0.5 s for 80 %.
 threshold: 0.5
 dwell_s: 0.25
 # ... and a pair that has fired (or is armed) counts as gone only below threshold - hysteresis:
@@ -23,6 +24,11 @@ allow_retarget: true
 # P(b | not a) = P(b) / (1 - P(a)), so the next most likely pair can fire (two objects the
 # recogniser splits 53 / 47, a lid on its pitcher, are then told apart by one veto).
 renormalise_after_veto: true
+# Condition the pairs on what the gripper's content and the affordance table allow now
+# (P(pair | allowable)). Off: replayed on closed-loop streams it fires the intended pair about
+# as often, but it also turns the recogniser's spread-out output during idle gaze into
+# confident allowable pairs (55 against 25 false fires a minute; docs/studies/loop_trigger).
+allowable_only: false
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
