@@ -610,3 +610,47 @@ def test_the_nearest_grasp_distance_is_remembered_per_view_and_not_carried_by_re
     assert view.nearest_grasp_distance_m("spoon") is view.nearest_grasp_distance_m("spoon")
     moved = replace(view, p_WG=view.p_WG + [0.0, 0.0, 0.1])
     assert moved.nearest_grasp_distance_m("spoon") != view.nearest_grasp_distance_m("spoon")
+
+
+def test_a_lift_is_done_when_the_tube_is_out_or_the_head_stopped_off_its_seat():
+    """The person draws the 12 cm dip tube out in one rise; the arm lifts the head 5 cm and
+    holds it (the closed loop's cleaning_sponge: the operator waited its whole patience for
+    9 cm while the recogniser had the executor insert and screw the head back)."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import (
+        LIFTED_M,
+        OFF_SEAT_M,
+        Progress,
+        WorldView,
+        primitive_done,
+        seat_offset_m,
+    )
+
+    names = ("spray_bottle", "spray_bottle_cap", "sponge")
+    p_bottle, p_sponge = np.array([0.4, -0.1, 0.79]), np.array([0.7, -0.1, 0.75])
+    up = np.array([1.0, 0.0, 0.0, 0.0])
+    probe = WorldView(0.0, names, np.vstack([p_bottle, p_bottle, p_sponge]), np.tile(up, (3, 1)),
+                      np.zeros(3), up, held=1)
+    seat = p_bottle - seat_offset_m(probe, "spray_bottle_cap", "spray_bottle")[1] * np.array(
+        [0.0, 0.0, 1.0])
+    lift = Primitive(verb="manipulate", target="spray_bottle", held="spray_bottle_cap",
+                     subverb="lift")
+
+    def first_done(heights):
+        progress, previous = Progress(), None
+        for k, h in enumerate(heights):
+            p_cap = seat + [0.0, 0.0, h]
+            view = WorldView(k * DT, names, np.vstack([p_bottle, p_cap, p_sponge]),
+                             np.tile(up, (3, 1)), p_cap + [0.0, 0.0, 0.05], up, held=1)
+            done, progress = primitive_done(lift, None, view, previous, progress, 0.75)
+            if done:
+                return k * DT, h
+            previous = view
+        return None
+
+    rise = list(np.linspace(0.0, 0.05, 60))  # 5 cm in 1 s
+    stopped = first_done(rise + [0.05] * 30)
+    assert stopped is not None and stopped[0] >= 1.0 and OFF_SEAT_M < stopped[1] < LIFTED_M
+    drawn = first_done(list(np.linspace(0.0, 0.13, 120)))  # one rise: done once past LIFTED_M
+    assert drawn is not None and drawn[1] > LIFTED_M
+    assert first_done([0.02] * 60) is None  # stopped, but not off the seat

@@ -11,7 +11,8 @@ judges a primitive by its post-condition as a person would see it:
   (its working part — the spoon's bowl, the pitcher's spout, a lid — over T's opening; a
   sprayer within range with its nozzle aimed at T), or beside T;
 - set down H: H is upright on the table, at rest, and released;
-- open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out);
+- open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out,
+  or off the seat and stopped there);
 - close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
 - stir / scoop / drop / pour / spray: H worked in T's region (seen moving there, then in it
   for ACT_SEEN_SHARE of the act's nominal time, with the act's own motion: a stir's circling,
@@ -411,7 +412,9 @@ def _manipulation_done(prim, view, previous, progress, dt) -> tuple[bool, Progre
         elif subverb == "unscrew":
             done = holding and vertical > 0.8 * 3 * 0.002 and rest
         elif subverb == "lift":
-            done = holding and vertical > LIFTED_M
+            # Up by the dip tube, or off the seat and stopped there (the arm lifts the head
+            # LIFT_OFF_M and holds it; a hand drawing the tube out keeps rising to the end).
+            done = holding and (vertical > LIFTED_M or (vertical > OFF_SEAT_M and rest))
         elif subverb == "insert":
             done = holding and horizontal < SEAT_RADIUS_M and vertical < INSERTED_M and rest
         else:  # close, screw: seated and let go
