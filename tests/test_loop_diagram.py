@@ -126,3 +126,23 @@ def test_an_activity_added_as_yaml_alone_runs_in_closed_loop(tmp_path):
     assert out.run.scenario == "stir_the_mug" and out.run.n_primitives == 4
     (first,) = [e for e in out.run.events if e.kind == "trigger"]
     assert (first.verb, first.target, first.correct) == ("reach", "spoon", True)
+
+
+def test_in_confirm_mode_the_operator_sees_the_armed_pair_and_confirms_it():
+    """confirm_required: the executor shows the armed pair (current_primitive), the operator
+    presses confirm after a reaction time because it is what they want, and only then is it
+    planned (before the fix the armed pair was never shown, so nothing was ever planned)."""
+    import dataclasses
+
+    from gaze_autonomy.autonomy.config import load_executor_config
+
+    config = dataclasses.replace(load_executor_config(), confirm_required=True)
+    out = run_loop("powdered_drink", "intent", seed=0, max_time_s=6.0, executor_config=config,
+                   until=lambda log: any(e.kind == "trigger" for e in log.events))
+    (first,) = [e for e in out.run.events if e.kind == "trigger"]
+    assert (first.verb, first.target, first.correct) == ("reach", "pitcher_lid", True)
+    assert any(text == "armed: reach pitcher_lid" for _, text in out.status)
+    confirm = out.samples.buttons[:, 0] > 0.5
+    assert confirm.any() and out.samples.t_s[np.argmax(confirm)] <= first.t_s
+    go_s = out.samples.intent[-1, 6]
+    assert first.t_s > go_s + 0.25 + 0.1  # the dwell, then the operator's reaction

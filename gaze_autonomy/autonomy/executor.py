@@ -164,7 +164,8 @@ class PrimitiveExecutor(LeafSystem):
     Output ports:
       - ``arm_desired_state`` (14), ``gripper_command`` (1), ``grasp_command`` (1): to the
         station (or through a safety monitor).
-      - ``mode`` (1): the ``Mode`` value; ``current_primitive`` (abstract str);
+      - ``mode`` (1): the ``Mode`` value; ``current_primitive`` (abstract str: the armed
+        pair while armed, then the one planned or executed);
         ``last_refusal`` (abstract str); ``records`` (abstract tuple of PrimitiveRecord).
     """
 
@@ -357,7 +358,9 @@ class PrimitiveExecutor(LeafSystem):
 
     def _calc_primitive(self, context, output):
         state = self._state(context)
-        active = state.modes.active
+        # Armed: the pair about to be planned (what confirm mode shows the operator).
+        active = (state.modes.candidate if state.modes.mode == Mode.ARMED
+                  else state.modes.active)
         text = "" if active is None else f"{active[0]} {active[1]}"
         if state.plan is not None and state.plan.subverb and state.modes.mode == Mode.EXECUTING:
             text += f" ({state.plan.subverb})"
