@@ -1,10 +1,11 @@
 """Trigger rules scored on recorded closed-loop streams (``streams.py``).
 
 The executor's own mode machine (``autonomy.modes.advance``) is fed each stream's recogniser
-probabilities (60 Hz), with the gripper's content for ``allowable_only``. A fire that matches
-the operator's intent is taken as done at once; a wrong one is vetoed after the operator's
-reaction time (``VETO_AFTER_S``), as the loop's operator does, so ``renormalise_after_veto``
-acts as it would. Open loop: the world does not change with the replayed fires (it changes
+probabilities (60 Hz), with the gripper's content for ``allowable_only``. A fire the gripper's
+content rules out is refused by the planner (no motion; not counted, as in the battery); one
+that matches the operator's intent is taken as done at once; a wrong one is vetoed after the
+operator's reaction time (``VETO_AFTER_S``), as the loop's operator does, so
+``renormalise_after_veto`` acts as it would. Open loop: the world does not change with the replayed fires (it changes
 with the intent trigger's, which the streams were recorded under), so the figures rank rules
 rather than predict the battery.
 
@@ -40,29 +41,42 @@ def load_stream(path: Path) -> dict:
         return {k: z[k] for k in z.files}
 
 
-def replay(stream: dict, config, affordances) -> list[tuple[float, tuple, bool]]:
-    """The fires of ``config`` on ``stream``: (t_s, (verb, target), right)."""
-    state, fires, veto_at = ModeState(), [], None
+def prepared(stream: dict, affordances) -> list[tuple]:
+    """Per sample: (t_s, {(verb, target): P}, the pairs the gripper's content rules out, the
+    intent (verb, target), idle) — computed once per stream, not once per rule."""
     refusal = affordances.refusal
+    rows = []
     for i, t in enumerate(stream["t_s"]):
         p = pair_probabilities_by_name(stream["pair"][i], tuple(stream["slots"][i]))
         held = str(stream["held"][i])
         disallowed = frozenset(k for k in p if refusal(k[0], k[1], held, TABLE))
         intent = (str(stream["intent_verb"][i]), str(stream["intent_target"][i]))
+        rows.append((float(t), p, disallowed, intent, bool(stream["idle"][i])))
+    return rows
+
+
+def replay(rows: list[tuple], config) -> list[tuple]:
+    """The fires of ``config`` on a :func:`prepared` stream: (t_s, pair, right, idle, intent)."""
+    state, fires, veto_at = ModeState(), [], None
+    for t, p, disallowed, intent, idle in rows:
         extra = {}
         if state.mode == Mode.PLANNING:
-            extra["plan_ok"] = True
+            # The planner refuses what the gripper's content rules out (no motion, no veto
+            # needed, not an execution: the battery counts these apart too).
+            extra["plan_ok"] = state.active not in disallowed
+            if not extra["plan_ok"]:
+                fires.pop()
         elif state.mode == Mode.EXECUTING:
             if veto_at is None:
                 extra["execution"] = "finished"
             elif t >= veto_at:
                 extra["veto"], veto_at = True, None
-        new = advance(state, ModeInputs(t_s=float(t), probabilities=p, disallowed=disallowed,
+        new = advance(state, ModeInputs(t_s=t, probabilities=p, disallowed=disallowed,
                                         **extra), config)
         if new.mode == Mode.PLANNING and state.mode != Mode.PLANNING:
-            right = new.active == intent and not bool(stream["idle"][i])
-            fires.append((float(t), new.active, right, bool(stream["idle"][i]), intent))
-            veto_at = None if right else float(t) + VETO_AFTER_S
+            right = new.active == intent and not idle
+            fires.append((t, new.active, right, idle, intent))
+            veto_at = None if right else t + VETO_AFTER_S
         state = new
     return fires
 
@@ -81,11 +95,11 @@ def segments(stream: dict):
     return out
 
 
-def score(streams: list[dict], config, affordances) -> dict:
+def score(streams: list[dict], rows: list[list[tuple]], config) -> dict:
     first_right = any_right = n_seg = wrong = 0
     latency, idle_fires, idle_s = [], 0, 0.0
-    for stream in streams:
-        fires = replay(stream, config, affordances)
+    for stream, stream_rows in zip(streams, rows, strict=True):
+        fires = replay(stream_rows, config)
         dt = np.diff(stream["t_s"], append=stream["t_s"][-1])
         idle_s += float(dt[stream["idle"]].sum())
         idle_fires += sum(1 for f in fires if f[3])
@@ -142,13 +156,14 @@ def main() -> None:
     base, affordances = load_executor_config(), load_affordances()
     results = {"streams": [p.name for p in paths], "model": str(model),
                "veto_after_s": VETO_AFTER_S, "rules": {}}
+    rows = {False: [prepared(s, affordances) for s in streams],
+            True: [prepared(calibrated(s, prior), affordances) for s in streams]}
     for name, calibrate_it, change in RULES:
-        use = [calibrated(s, prior) for s in streams] if calibrate_it else streams
         for threshold, dwell in itertools.product(*GRID.values()):
             config = replace(base, **change, threshold=threshold, dwell_s=dwell,
                              hysteresis=min(base.hysteresis, threshold - 0.05))
             key = f"{name} threshold={threshold:g} dwell_s={dwell:g}"
-            results["rules"][key] = score(use, config, affordances)
+            results["rules"][key] = score(streams, rows[calibrate_it], config)
             print(key, results["rules"][key], flush=True)
     write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
 

@@ -27,7 +27,7 @@ renormalise_after_veto: true
 # Condition the pairs on what the gripper's content and the affordance table allow now
 # (P(pair | allowable)). Off: replayed on closed-loop streams it fires the intended pair about
 # as often, but it also turns the recogniser's spread-out output during idle gaze into
-# confident allowable pairs (55 against 25 false fires a minute; docs/studies/loop_trigger).
+# confident allowable pairs (55 against 21 false fires a minute; docs/studies/loop_trigger).
 allowable_only: false
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
