@@ -146,3 +146,17 @@ def test_in_confirm_mode_the_operator_sees_the_armed_pair_and_confirms_it():
     assert confirm.any() and out.samples.t_s[np.argmax(confirm)] <= first.t_s
     go_s = out.samples.intent[-1, 6]
     assert first.t_s > go_s + 0.25 + 0.1  # the dwell, then the operator's reaction
+
+
+def test_a_run_ends_soon_after_a_safety_violation_latches_the_stop():
+    """The monitor's stop latches (the loop has no reset): the run ends LATCHED_STOP_GRACE_S
+    after the violation instead of idling to the time cap. A tool-speed limit of 1 cm/s trips
+    on the first reach."""
+    from gaze_autonomy.autonomy.safety import SafetyConfig
+    from gaze_autonomy.loop.run import LATCHED_STOP_GRACE_S
+
+    out = run_loop("powdered_drink", "intent", seed=0, max_time_s=40.0,
+                   safety_config=SafetyConfig(tool_speed_limit_m_s=0.01))
+    (violation,) = [e for e in out.run.events if e.kind == "safety_violation"][:1]
+    assert "tool_speed" in violation.detail and not out.run.completed
+    assert out.sim_time_s == pytest.approx(violation.t_s + LATCHED_STOP_GRACE_S, abs=0.05)

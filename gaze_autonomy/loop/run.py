@@ -22,6 +22,10 @@ Events (``LoopEvent.kind``):
 - ``drop``: the gripper let go of an object the executor still commanded it to hold;
 - ``idle_start`` / ``idle_end``: the operator's idle flag changed.
 
+A run ends when the operator sees the activity done, at the time cap, or
+LATCHED_STOP_GRACE_S after a safety violation: the monitor's stop latches until a reset and
+the loop has none, so the arm would not move again (the run has failed).
+
 A run is ``completed`` when the operator saw the activity done, the executor's records hold
 every primitive of the activity's dominant sequence, in order, done with its post-condition
 met (:func:`matched_primitives`), nothing was dropped and no safety violation occurred.
@@ -50,6 +54,8 @@ FINISH_GRACE_S = 20.0
 # motions run at 0.22 m/s at the tool; powdered_drink's 21 primitives took 170 s scripted).
 DEFAULT_MAX_TIME_S = 600.0
 CHUNK_S = 1.0
+# A run ends this long (simulated s) after a safety violation latched the monitored stop.
+LATCHED_STOP_GRACE_S = 5.0
 
 
 @dataclass
@@ -121,6 +127,7 @@ class EventLog:
         self._primitive = ""
         self._n_records = 0
         self._n_safety = 0
+        self._first_violation_s = math.inf
         self._held = -1
         # The executor's and the safety monitor's state values last read: a step that did not
         # update them (most steps: 60 Hz gaze events in between) has nothing new to log.
@@ -148,6 +155,10 @@ class EventLog:
         if self.done and (self._mode not in (Mode.PLANNING, Mode.EXECUTING)
                           or t > self.done_s + FINISH_GRACE_S):
             self.stopped = "the operator saw the activity done"
+        elif self._n_safety and t >= self._first_violation_s + LATCHED_STOP_GRACE_S:
+            # The monitored stop latches until a reset, and the loop has none: the arm will
+            # not move again, and the run has failed (a safety violation).
+            self.stopped = "a safety violation latched the monitored stop"
         elif self._until is not None and self._until(self):
             self.stopped = "the caller's condition held"
         if self.stopped:
@@ -262,6 +273,8 @@ class EventLog:
                 self.events.append(LoopEvent(
                     float(d.get("t_s", t)), "safety_violation",
                     detail=f"{d.get('kind', '')}: {d.get('detail', '')}"))
+            if events and not self._n_safety:
+                self._first_violation_s = float(events[0].as_dict().get("t_s", t))
             self._n_safety = len(events)
         station_ctx = self.parts.station.GetMyContextFromRoot(root)
         held = int(round(self._grasp_state.Eval(station_ctx)[0]))
