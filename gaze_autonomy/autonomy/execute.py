@@ -93,11 +93,12 @@ def _finite_or_none(record: dict) -> dict:
 
 def add_executor(builder, station, handles, scenario: Scenario, config: ExecutorConfig,
                  affordances=None) -> PrimitiveExecutor:
-    """A PrimitiveExecutor (its planner on ``scenario``'s planning world) added as "executor"
-    and wired to the station both ways: poses and arm, gripper and grasp state in; the arm's
-    desired state, the gripper and grasp commands out."""
-    planner = PrimitivePlanner(PlanningWorld(scenario), affordances or load_affordances(),
-                               config)
+    """A PrimitiveExecutor (its planner on ``scenario``'s planning world, every planning scene
+    built here rather than in the first trigger that needs it) added as "executor" and wired
+    to the station both ways: poses and arm, gripper and grasp state in; the arm's desired
+    state, the gripper and grasp commands out."""
+    planner = PrimitivePlanner(PlanningWorld(scenario).build_scenes(),
+                               affordances or load_affordances(), config)
     executor = builder.AddNamedSystem("executor", PrimitiveExecutor(planner, handles, config))
     for source, sink in (("body_poses", "body_poses"), ("arm.state", "arm_state"),
                          ("gripper.state", "gripper_state"), ("grasp.state", "grasp_state")):

@@ -338,7 +338,10 @@ class PrimitivePlanner:
         penetration found along it; arm links closer than ``ARM_LINK_CLEARANCE_M`` to anything
         refuse it. One distance query per check point (``path_check_points``)."""
         q = path_check_points(trajectory)
-        with scene.ignoring(ignore):
+        # The pairs in contact on purpose filtered in SceneGraph itself for the whole path
+        # (≈ 1 ms to apply and remove): dropped only from the results, a spoon rolled in a mug
+        # made every query measure its box pairs with the mug's.
+        with scene.ignoring(ignore), scene.drake_filtered():
             found = np.array([scene.clearances_m(qk, ARM_LINK_CLEARANCE_M) for qk in q])
             depth = -float(np.min(found[:, 0]))
             if depth > 0.0:

@@ -18,10 +18,10 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
-from pydrake.multibody.tree import JacobianWrtVariable, QuaternionFloatingJoint
+from pydrake.multibody.tree import QuaternionFloatingJoint
 from pydrake.systems.framework import DiagramBuilder
 
-from gaze_autonomy.autonomy import geometry
+from gaze_autonomy.autonomy import geometry, kinematics
 from gaze_autonomy.errors import SceneError, allowed
 from gaze_autonomy.scene import arm as arm_models
 from gaze_autonomy.scene import controllers, grasping
@@ -114,7 +114,8 @@ class PlanningScene:
             self.robot_bodies,
         )
         self._ignored, self._ignored_names, self._id_sets = [], [], {}
-        self._arm_v = None
+        self.chain = kinematics.arm_chain(plant, self.plant_context, self.arm_instance,
+                                          self.gripper_frame)
 
         self._filters = scene_graph.collision_filter_manager(
             scene_graph.GetMyMutableContextFromRoot(self.context)
@@ -241,18 +242,7 @@ class PlanningScene:
 
     def tool_speed_m_s(self, q, v) -> np.ndarray:
         """Speed (N,) of the gripper's grasp frame origin for joint states (N, 7)."""
-        plant, ctx = self.plant, self.plant_context
-        if self._arm_v is None:
-            self._arm_v = np.array([plant.GetJointByName(n, self.arm_instance).velocity_start()
-                                    for n in arm_models.GEN3_JOINT_NAMES])
-        W = plant.world_frame()
-        speeds = np.empty(len(q))
-        for k in range(len(q)):
-            self.set_arm(q[k])
-            J = plant.CalcJacobianTranslationalVelocity(
-                ctx, JacobianWrtVariable.kV, self.gripper_frame, np.zeros(3), W, W)
-            speeds[k] = np.linalg.norm(J[:, self._arm_v] @ v[k])
-        return speeds
+        return kinematics.grasp_speeds_m_s(self.chain, q, v)
 
 
 class _Ignoring:
@@ -303,6 +293,13 @@ class PlanningWorld:
         # rather than in the first plan that needs them (trimesh's import alone takes seconds).
         for name in self.object_names:
             geometry.hull_vertices(name)
+
+    def build_scenes(self) -> "PlanningWorld":
+        """Builds every planning scene now (nothing held, and each object held: ≈ 0.4 s each,
+        most of it parsing the models), so that no trigger's planning pays for one."""
+        for held in ("", *self.object_names):
+            self.scene(held)
+        return self
 
     def scene(self, held: str = "") -> PlanningScene:
         if held and held not in self.object_names:
