@@ -135,3 +135,35 @@ def test_affordance_refusal_is_the_planners_rule(verb, target, held, refused):
     planner's request check are one rule."""
     reason = load_affordances().refusal(verb, target, held)
     assert (refused in reason) if refused else reason == ""
+
+
+def test_reach_transit_goes_over_a_tall_object_in_the_way(planner):
+    """The closed loop's dwell run: the pitcher's lid set down behind the pitcher, the gripper
+    8 cm back from the lid's grasp frame (where the set-down's retreat leaves it), then reach
+    the spoon. The direct line runs through the 24 cm pitcher and 12 cm up is not enough (the
+    fingers grazed its rim between the vias: 'the path passes 9.9 mm into something'); the
+    transit goes over the pitcher's top instead."""
+    from gaze_autonomy.autonomy.ik import GRIPPER, pose_goal, solve_ik
+
+    snapshot = planner.world.initial_snapshot()
+    X_WL = snapshot.object_poses_W["pitcher_lid"].copy()
+    X_WL[:3, 3] = (0.39, -0.12, planner.table_z)
+    snapshot.object_poses_W = {**snapshot.object_poses_W, "pitcher_lid": X_WL}
+    scene = planner.world.posed(snapshot)
+    X_back = X_WL @ geo.frame_in_object("pitcher_lid", "grasp") @ geo.X(p=(0, 0, -0.08))
+    arm = solve_ik(scene, pose_goal("retreat", GRIPPER, X_back, min_distance_m=0.0),
+                   np.vstack([snapshot.q]))
+    assert arm.success, arm.reason
+    snapshot.q = arm.q
+    scene = planner.world.posed(snapshot)
+    X_WP = snapshot.object_poses_W["pitcher"]
+    top = geo.highest_z("pitcher", X_WP)
+    assert scene.X_WG()[2, 3] + 0.12 < top + 0.02  # the old detour stays below the rim
+
+    reach = planner.plan(snapshot, PrimitiveRequest("reach", "spoon"))
+    assert isinstance(reach, Plan), reach.reason
+    assert_within_limits(planner, snapshot, reach)
+    _, q, _, _ = reach.stages[0].trajectory.sample(0.05)
+    z = [scene.X_WG(qk)[2, 3] for qk in q]
+    assert max(z) >= top + 0.05
+    assert reach.min_clearance_m >= 0.0

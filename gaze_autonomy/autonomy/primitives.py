@@ -61,6 +61,14 @@ PRE_GRASP_CANDIDATES_M = (PRE_GRASP_M, 0.05)
 PRE_GRASP_TOL_RAD = np.deg2rad(5.0)
 GRASP_TOL_RAD = np.deg2rad(3.0)
 TRANSIT_RISE_M = 0.12       # a reach transit's detour height when the direct line fails
+# ... and where 12 cm up does not clear what stands on the way (a 24 cm pitcher between a lid
+# set down behind it and the spoon: the fingers grazed its rim between the vias), the detour at
+# the grasp frame this far above the tallest object near the way: the fingertips (2.5 cm
+# beyond G) and the fingers' half width when the gripper is tilted; then the whole gripper
+# (every part of it is within 0.131 m of G).
+TRANSIT_OVER_TOP_M = (0.06, 0.135)
+# An object counts as near the way when its footprint comes this close to the straight line.
+TRANSIT_NEAR_M = 0.06
 # Tolerances of the via poses of a transit (only where it ends matters).
 VIA_TOL_M = 0.02
 VIA_TOL_RAD = np.deg2rad(15.0)
@@ -454,7 +462,7 @@ class PrimitivePlanner:
                                           tol_rad=PRE_GRASP_TOL_RAD,
                                           arm_link_min_distance_m=ARM_LINK_CLEARANCE_M),
                          snapshot.q, snapshot.q)
-                transit, c1 = self._reach_transit(scene, start, X_pre, frame)
+                transit, c1 = self._reach_transit(scene, snapshot, start, X_pre, frame)
                 q_pre = transit.final.q
                 line = geo.interpolate_poses(X_pre, X_WF, 0.02)
                 approach = self._ik_chain(scene, self._pose_goals(
@@ -479,14 +487,18 @@ class PrimitivePlanner:
                         min(c1, c2))
         raise _Refuse(f"reach {target}: " + "; ".join(reasons))
 
-    def _reach_transit(self, scene, start, X_pre, frame):
+    def _reach_transit(self, scene, snapshot, start, X_pre, frame):
         """To the pre-grasp along straight lines of the gripper (IK every 5 cm, each seeded by
         the last, so the elbow keeps its side and clears the person's head): directly, or
-        where that line cannot be followed, up 12 cm, over, and down onto it."""
+        where that line cannot be followed, up 12 cm, over, and down onto it; or, where that
+        is not high enough for what stands on the way, over it (``TRANSIT_OVER_TOP_M``)."""
         X_now = scene.X_WG(start.q)
-        up = np.array([0.0, 0.0, TRANSIT_RISE_M])
-        routes = ([X_now, X_pre], [X_now, geo.translated(X_now, up), geo.translated(X_pre, up),
-                                   X_pre])
+        routes = [[X_now, X_pre]]
+        for z_over in self._transit_over_heights(snapshot, X_now[:3, 3], X_pre[:3, 3]):
+            up_now, up_pre = X_now.copy(), X_pre.copy()
+            up_now[2, 3] = max(X_now[2, 3] + TRANSIT_RISE_M, z_over)
+            up_pre[2, 3] = max(X_pre[2, 3] + TRANSIT_RISE_M, z_over)
+            routes.append([X_now, up_now, up_pre, X_pre])
         reasons = []
         for corners in routes:
             line = [p for a, b in zip(corners[:-1], corners[1:], strict=True)
@@ -501,6 +513,22 @@ class PrimitivePlanner:
             except _Refuse as e:
                 reasons.append(str(e))
         raise _Refuse("transit: " + "; ".join(reasons))
+
+    def _transit_over_heights(self, snapshot, p_from, p_to) -> list:
+        """Heights (world z of the grasp frame) of a transit's detour: -inf (12 cm up from
+        both ends is the first), then ``TRANSIT_OVER_TOP_M`` above the tallest object whose
+        footprint comes within ``TRANSIT_NEAR_M`` of the straight way, where those are higher
+        than the 12 cm detour."""
+        a, b = np.asarray(p_from[:2], dtype=float), np.asarray(p_to[:2], dtype=float)
+        tops = [self.table_z]
+        for name, X in snapshot.object_poses_W.items():
+            c = X[:2, 3]
+            u = np.clip((c - a) @ (b - a) / max((b - a) @ (b - a), 1e-12), 0.0, 1.0)
+            if np.linalg.norm(a + u * (b - a) - c) <= geo.footprint_radius_m(name) + \
+                    TRANSIT_NEAR_M:
+                tops.append(geo.highest_z(name, X))
+        low = min(p_from[2], p_to[2]) + TRANSIT_RISE_M
+        return [-np.inf] + [max(tops) + m for m in TRANSIT_OVER_TOP_M if max(tops) + m > low]
 
     # --- move ---------------------------------------------------------------------------------
     def _plan_move(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
