@@ -13,6 +13,7 @@ from gaze_autonomy.autonomy.executor import (
 )
 from gaze_autonomy.autonomy.modes import Mode
 from gaze_autonomy.autonomy.primitives import PrimitivePlanner
+from gaze_autonomy.autonomy.trajectory import braking_velocity_bound
 from gaze_autonomy.autonomy.world import PlanningWorld
 from gaze_autonomy.recording.types import VERBS
 from gaze_autonomy.scene.scenario import load_scenario
@@ -140,6 +141,33 @@ def test_a_new_reach_target_during_the_transit_replans_from_the_moving_command(p
     steps = np.abs(np.diff(np.array([before] + commands)[:, :7], axis=0)).max()
     assert steps < 0.02
     assert np.linalg.norm(commands[-1][7:]) > 0.01
+
+
+@pytest.mark.parametrize("t_retarget_s", [0.2, 0.5])
+def test_a_retarget_while_accelerating_keeps_every_joint_and_the_tool_within_limits(
+        parts, t_retarget_s):
+    """Retargeted while the transit is still speeding up: the new plan starts from that
+    moving state, and no commanded joint goes faster than the planner's limits allow from it
+    (``braking_velocity_bound``), nor the tool faster than 250 mm/s. (These transits need no
+    re-timing for the tool speed; the re-timing from a moving start is tested with the
+    trajectories.)"""
+    handles, _, planner = parts
+    executor, context = make(parts, "reach", "spoon")
+    simulator = Simulator(executor, context)
+    simulator.AdvanceTo(t_retarget_s)
+    set_intent(executor, context, "reach", "mug", 1.0)
+    scene = planner.world.scene("")
+    bound = braking_velocity_bound(planner.limits)
+    commands = []
+    t = t_retarget_s
+    while t < t_retarget_s + 3.0:
+        t += 0.01
+        simulator.AdvanceTo(t)
+        commands.append(arm(executor, context).copy())
+    assert executor.GetOutputPort("current_primitive").Eval(context) == "reach mug"
+    commands = np.array(commands)
+    assert np.all(np.abs(commands[:, 7:]) <= bound + 1e-6)
+    assert scene.tool_speed_m_s(commands[:, :7], commands[:, 7:]).max() <= 0.25
 
 
 def test_pair_probabilities_are_named_by_slot_skipping_empty_slots_and_non_finite_values():

@@ -1,12 +1,15 @@
 """Ruckig joint trajectories: limits, chained segments with non-zero via velocities, stops,
 re-timing for the tool speed."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from gaze_autonomy.autonomy.trajectory import (
     JointState,
     PlanningError,
+    braking_velocity_bound,
     check_limits,
     gen3_planning_limits,
     plan_joint_path,
@@ -80,6 +83,32 @@ def test_retiming_slows_the_trajectory_until_the_sampled_speed_is_within_bound()
     assert peak <= 0.25
     assert slow.duration > fast.duration
     assert check_limits(slow, LIMITS) == []
+
+
+def test_retiming_from_a_moving_start_keeps_the_joints_within_their_braking_bound():
+    """A retarget plans from the moving command (here at half its velocity limit, accelerating
+    at the limit). Scaling the jerk down with the velocity made ruckig take so long to brake
+    the initial acceleration that the joints overshot their limits (or ruckig gave up); from
+    a moving start only the velocities are scaled."""
+    a_max = np.minimum(LIMITS.acceleration, 2.0)
+    limits = replace(LIMITS, velocity=0.35 * LIMITS.velocity, acceleration=a_max,
+                     jerk=a_max / 0.1)  # the executor's limits
+    toward = np.sign(Q2 - Q1)
+    moving = JointState(Q1, 0.5 * limits.velocity * toward, limits.acceleration * toward)
+
+    def speed(q, v):
+        return 0.8 * np.linalg.norm(v, axis=1)
+
+    def plan(scaled):
+        return plan_joint_path(moving, [Q2], scaled)
+
+    retimed, peak, slowed = retime_for_tool_speed(plan, speed, limits, 0.5, moving_start=True)
+    assert np.all(slowed.velocity < limits.velocity) and peak <= 0.5
+    np.testing.assert_allclose(slowed.acceleration, limits.acceleration)
+    _, _, v, _ = retimed.sample(0.005)
+    assert np.all(np.abs(v).max(axis=0) <= braking_velocity_bound(limits) + 1e-6)
+    with pytest.raises(PlanningError):  # scaled as from rest, it cannot be planned
+        retime_for_tool_speed(plan, speed, limits, 0.5)
 
 
 def test_bad_waypoints_are_refused():

@@ -41,6 +41,7 @@ from gaze_autonomy.autonomy.trajectory import (
     JointState,
     JointTrajectory,
     PlanningError,
+    braking_velocity_bound,
     gen3_planning_limits,
     plan_joint_path,
     retime_for_tool_speed,
@@ -333,9 +334,17 @@ class PrimitivePlanner:
                     else None)
             return plan_joint_path(start, qs, limits, vias)
 
+        moving = bool(np.any(start.v != 0.0) or np.any(start.a != 0.0))
         trajectory, _, _ = retime_for_tool_speed(
-            plan, scene.tool_speed_m_s, self.limits, self.max_tool_speed_m_s, dt_s=0.02
-        )
+            plan, scene.tool_speed_m_s, self.limits, self.max_tool_speed_m_s, dt_s=0.02,
+            moving_start=moving)
+        _, _, v, _ = trajectory.sample(0.02)
+        fastest = np.max(np.abs(v), axis=0) / braking_velocity_bound(self.limits)
+        if np.max(fastest) > 1.0 + 1e-6:
+            joint = int(np.argmax(fastest))
+            raise _Refuse(f"{label}: joint_{joint + 1} would move at "
+                          f"{np.max(np.abs(v[:, joint])):.2f} rad/s from the current motion "
+                          f"(the planner keeps {braking_velocity_bound(self.limits)[joint]:.2f})")
         clearance = self._path_clearance(scene, trajectory, qs, ignore)
         if clearance < -PATH_PENETRATION_M:
             raise _Refuse(f"{label}: the path passes {-clearance * 1e3:.1f} mm into something")

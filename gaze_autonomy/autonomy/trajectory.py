@@ -14,7 +14,7 @@ those limits until a sampled tool speed stays within its bound.
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from gaze_autonomy.errors import GazeAutonomyError
 from gaze_autonomy.scene import arm as arm_models
@@ -145,7 +145,11 @@ def _segment(start: JointState, target: JointState, limits: JointLimits, interfa
     trajectory = Trajectory(DOFS)
     try:
         result = otg.calculate(inp, trajectory)
-    except RuntimeError as e:  # ruckig raises on invalid input (e.g. a state beyond a limit)
+    except (RuntimeError, ValueError, RuckigError) as e:
+        # Ruckig raises on invalid input (a state beyond a limit) and on a step that fails
+        # (RuckigError); its Python binding raises ValueError for a result code it does not
+        # name (-101, a duration beyond its numerical range). Both were met braking from a
+        # moving state with a tiny jerk limit.
         raise PlanningError(f"ruckig refused the segment {np.round(start.q, 3).tolist()} -> "
                             f"{np.round(target.q, 3).tolist()}: {e}") from None
     if result not in (Result.Working, Result.Finished):
@@ -210,13 +214,17 @@ def check_limits(trajectory: JointTrajectory, limits: JointLimits, dt_s: float =
 
 def retime_for_tool_speed(
     plan, tool_speed_m_s, limits: JointLimits, max_speed_m_s: float, attempts: int = 6,
-    dt_s: float = 0.01,
+    dt_s: float = 0.01, moving_start: bool = False,
 ):
     """Replans with scaled limits until the sampled tool speed is within ``max_speed_m_s``.
 
     ``plan(limits) -> JointTrajectory`` builds the trajectory; ``tool_speed_m_s(q, v)`` gives
     the tool speed (N,) for sampled states. Returns ``(trajectory, peak_speed_m_s, limits)``.
-    Each attempt scales the limits by 0.95 × bound / peak (at least 10 % slower).
+    Each attempt scales the limits by 0.95 × bound / peak (at least 10 % slower): from rest,
+    all of them (v·f, a·f², j·f³: the same path, slower); from a moving start
+    (``moving_start``: a retarget), the velocities alone, since ruckig brakes an initial
+    acceleration at the jerk limit and a scaled-down jerk let the joints overshoot their
+    velocity limits several times (``braking_velocity_bound``).
     """
     current = limits
     for _ in range(attempts):
@@ -225,7 +233,16 @@ def retime_for_tool_speed(
         peak = float(np.max(tool_speed_m_s(q, v)))
         if peak <= max_speed_m_s:
             return trajectory, peak, current
-        current = current.scaled(min(0.9, 0.95 * max_speed_m_s / peak))
+        factor = min(0.9, 0.95 * max_speed_m_s / peak)
+        current = (replace(current, velocity=current.velocity * factor) if moving_start
+                   else current.scaled(factor))
     raise PlanningError(
         f"the tool speed stayed {peak:.3f} m/s > {max_speed_m_s} m/s after {attempts} re-timings"
     )
+
+
+def braking_velocity_bound(limits: JointLimits) -> np.ndarray:
+    """The fastest (rad/s, per joint) a trajectory within ``limits`` may move when it starts
+    from a state within them: the velocity limit plus what an initial acceleration adds while
+    the jerk limit brings it to zero (a² / 2j)."""
+    return limits.velocity + limits.acceleration**2 / (2.0 * limits.jerk)
