@@ -126,3 +126,32 @@ def test_overlay_colours_ray_and_caption():
     page = add_caption_to_html("<html><body></body></html>", [(0.0, "a </script> b")])
     assert page.index("loop-caption") < page.index("</body>")
     assert "a </script> b" not in page
+
+
+def test_the_table_gaze_point_is_a_fixation_on_the_table_not_a_saccade_across_it():
+    """A single sample on the table (a saccade from one object to another) does not move the
+    set-down spot; six in a row do, and the spot is their mean; it is held hold_s."""
+    from pydrake.systems.analysis import Simulator
+
+    from gaze_autonomy.loop.systems import TableGazePoint
+
+    table = 3
+    system = TableGazePoint(table, hold_s=1.0)
+    simulator = Simulator(system)
+    context = simulator.get_mutable_context()
+    index, hit = system.get_input_port(0), system.get_input_port(1)
+
+    def look(column, point, seconds):
+        index.FixValue(context, [float(column)])
+        hit.FixValue(context, np.asarray(point, dtype=float))
+        simulator.AdvanceTo(context.get_time() + seconds)
+        return system.get_output_port(0).Eval(context)
+
+    assert np.isnan(look(0, [0.4, 0.0, 0.75], 0.2)).all()  # on an object
+    assert np.isnan(look(table, [1.1, 0.0, 0.75], 1.5 / 60)).all()  # one sample: a saccade
+    assert np.isnan(look(0, [0.4, 0.0, 0.75], 0.1)).all()
+    spot = look(table, [0.5, 0.1, 0.75], 0.2)  # a fixation
+    np.testing.assert_allclose(spot, [0.5, 0.1, 0.75])
+    np.testing.assert_allclose(look(1, [0.3, 0.2, 0.8], 0.5), spot)  # held while on the object
+    assert np.isnan(look(1, [0.3, 0.2, 0.8], 1.0)).all()  # ... for hold_s
+    assert np.isnan(look(table, [np.nan] * 3, 0.2)).all()  # no hit point: nothing

@@ -146,3 +146,11 @@ def proposal_from_primitive(text: str, object_names) -> np.ndarray:
     else:
         return np.full(2, np.nan)
     return np.array([float(VERBS.index(words[0])), float(column)])
+
+
+def table_run(run: np.ndarray, hit: np.ndarray, on_table: bool) -> np.ndarray:
+    """The current run of consecutive gaze samples on the table, [sum of hits (3), count]:
+    ``hit`` added while ``on_table``, the run started again (empty) when not."""
+    if not on_table:
+        return np.zeros(4)
+    return np.concatenate([np.asarray(run[:3], dtype=float) + hit, [run[3] + 1.0]])

@@ -151,28 +151,34 @@ class GripperHandObjects(LeafSystem):
 
 
 class TableGazePoint(LeafSystem):
-    """Where the person last looked on the table: the executor's set-down ``gaze_point``.
+    """Where the person last fixated the table: the executor's set-down ``gaze_point``.
 
     Input ports:
         gaze_object_index (1), hit_point (3): the GazeObjectSensor's.
     Output ports:
-        gaze_point (3): the last sample's hit on the table within ``hold_s``; NaN otherwise.
+        gaze_point (3): the mean hit of the last run of at least ``min_samples`` consecutive
+        samples on the table (a fixation, not a saccade sweeping across it), within
+        ``hold_s`` of its last sample; NaN otherwise.
 
     A person setting something down looks at the spot, then at the object coming down; the
     point is held ``hold_s`` so that a set-down triggered while the eyes are on the held
-    object still knows where to go. State: discrete ``point`` (3) and ``t_s`` (1), sampled
-    every ``period_s`` from ``offset_s`` on (after the sensor).
+    object still knows where to go. A single sample on the table (a saccade from one object
+    to another crosses it, a glance passes over it) is not a spot. State: discrete
+    ``point`` (3), ``t_s`` (1) and the current run on the table (its sum (3) and count (1)),
+    sampled every ``period_s`` from ``offset_s`` on (after the sensor).
     """
 
     def __init__(self, table_column: int, hold_s: float = 3.0, period_s: float = 1.0 / 60.0,
-                 offset_s: float = 1.5e-3):
+                 offset_s: float = 1.5e-3, min_samples: int = 6):
         super().__init__()
         self._table = int(table_column)
         self._hold_s = float(hold_s)
+        self._min = int(min_samples)
         self._index = self.DeclareVectorInputPort("gaze_object_index", 1)
         self._hit = self.DeclareVectorInputPort("hit_point", 3)
         self._point = self.DeclareDiscreteState(np.full(3, np.nan))
         self._t = self.DeclareDiscreteState(np.array([-np.inf]))
+        self._run = self.DeclareDiscreteState(np.zeros(4))
         self.DeclareVectorOutputPort(
             "gaze_point", 3, self._calc_point,
             {self.time_ticket(), self.discrete_state_ticket(self._point),
@@ -181,8 +187,12 @@ class TableGazePoint(LeafSystem):
 
     def _sample(self, context, discrete_state):
         hit = np.asarray(self._hit.Eval(context))
-        if int(self._index.Eval(context)[0]) == self._table and np.isfinite(hit).all():
-            discrete_state.set_value(self._point, hit)
+        on_table = int(self._index.Eval(context)[0]) == self._table and np.isfinite(hit).all()
+        run = signals.table_run(context.get_discrete_state(self._run).get_value(), hit,
+                                on_table)
+        discrete_state.set_value(self._run, run)
+        if run[3] >= self._min:
+            discrete_state.set_value(self._point, run[:3] / run[3])
             discrete_state.set_value(self._t, [context.get_time()])
 
     def _calc_point(self, context, output):
