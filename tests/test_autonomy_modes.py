@@ -127,6 +127,10 @@ def test_retarget_a_new_reach_target_replans_only_in_a_retargetable_stage():
     k = modes(moved).index(Mode.PLANNING)
     assert math.isclose(k * DT, CONFIG.dwell_s, abs_tol=DT / 2)
     assert moved[k].active == REACH_MUG and moved[k].retarget
+    # In confirm mode nothing moves unconfirmed: no retarget (the loop's confirm battery had
+    # a reach retargeted to the wrong object that the operator never confirmed).
+    confirm = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, confirm_required=True)
+    assert set(modes(run(stream, confirm, state=state, retargetable=True))) == {Mode.EXECUTING}
 
 
 def test_no_retarget_to_a_different_verb():

@@ -5,7 +5,7 @@ as gone only below ``threshold - hysteresis``) -> planning (at once, or on the o
 confirm when ``confirm_required``) -> executing -> done / aborted. A refused plan returns to
 idle with its reason. A veto drops an armed pair; veto or stop during planning or execution
 aborts. While a reach is in its approach transit a different reach target that has dwelt
-above threshold re-plans it (``retarget``). A pair that fired must fall below
+above threshold re-plans it (``retarget``; not in confirm mode). A pair that fired must fall below
 ``threshold - hysteresis`` before it can fire again, so a steady high probability triggers
 a primitive once.
 
@@ -144,7 +144,10 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
             return replace(state, mode=Mode.ABORTED, reason=inputs.execution_reason)
         tracked = _track_candidate(state, p, t, config, exclude=state.active)
         new = tracked.candidate
-        if (config.allow_retarget and inputs.retargetable and new is not None
+        # In confirm mode nothing moves unconfirmed: no retarget (the operator is shown the
+        # running pair, not the new one, and would have to veto and confirm instead).
+        if (config.allow_retarget and not config.confirm_required and inputs.retargetable
+                and new is not None
                 and state.active is not None and state.active[0] == "reach" == new[0]
                 and new != state.active
                 and t - tracked.candidate_since_s >= config.dwell_s - 1e-9):
