@@ -5,9 +5,9 @@ probabilities (60 Hz), with the gripper's content for ``allowable_only``. A fire
 content rules out is refused by the planner (no motion; not counted, as in the battery); one
 that matches the operator's intent is taken as done at once; a wrong one is vetoed after the
 operator's reaction time (``VETO_AFTER_S``), as the loop's operator does, so
-``renormalise_after_veto`` acts as it would. Open loop: the world does not change with the replayed fires (it changes
-with the intent trigger's, which the streams were recorded under), so the figures rank rules
-rather than predict the battery.
+``renormalise_after_veto`` acts as it would. Open loop: the world does not change with the
+replayed fires (it changes with the intent trigger's, which the streams were recorded under),
+so the figures rank rules rather than predict the battery.
 
 Per rule: over the intended primitives (stretches with one intent, outside idle), the share
 whose first fire is right, the share with a right fire at all, wrong fires per primitive and
@@ -103,7 +103,7 @@ def score(streams: list[dict], rows: list[list[tuple]], config) -> dict:
         dt = np.diff(stream["t_s"], append=stream["t_s"][-1])
         idle_s += float(dt[stream["idle"]].sum())
         idle_fires += sum(1 for f in fires if f[3])
-        for onset, end, intent in segments(stream):
+        for onset, end, _intent in segments(stream):
             inside = [f for f in fires if onset <= f[0] <= end and not f[3]]
             n_seg += 1
             first_right += bool(inside) and inside[0][2]

@@ -23,8 +23,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from gaze_autonomy.evaluation.metrics import class_scores
 
+from gaze_autonomy.evaluation.metrics import class_scores
 from gaze_autonomy.features.config import VERB_CLASSES, FeatureConfig
 from gaze_autonomy.features.dataset import load_trials, windows
 from gaze_autonomy.gaze.gaze_table import GazeConfig
