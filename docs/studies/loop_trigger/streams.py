@@ -7,9 +7,9 @@ recogniser's 60 Hz samples: the operator's intent (verb, target), whether the op
 idle, the object in the gripper, the gaze object, and the recogniser's pair probabilities in
 the executor's form (verb × slot, with the slots' object names), as the network gives them
 (class-balanced, not calibrated: ``replay.py`` applies the card's class prior itself). These
-streams are what a trigger rule sees; ``replay.py`` scores rules on them. The loop's operators are from the
-operator seed family, never a corpus subject; the streams use operator seeds other than the
-battery's (seed 0), so a rule chosen on them is tested on other people.
+streams are what a trigger rule sees; ``replay.py`` scores rules on them. The loop's
+operators are from the operator seed family, never a corpus subject; the streams use operator
+seeds other than the battery's (seed 0), so a rule chosen on them is tested on other people.
 
     python docs/studies/loop_trigger/streams.py --activities all --seeds 1,2 \
         --conditions none,idle --out STREAMS
