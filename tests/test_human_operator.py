@@ -654,3 +654,28 @@ def test_a_lift_is_done_when_the_tube_is_out_or_the_head_stopped_off_its_seat():
     drawn = first_done(list(np.linspace(0.0, 0.13, 120)))  # one rise: done once past LIFTED_M
     assert drawn is not None and drawn[1] > LIFTED_M
     assert first_done([0.02] * 60) is None  # stopped, but not off the seat
+
+
+def test_the_same_pair_proposed_for_the_next_primitive_is_confirmed_again(station):
+    """Confirm mode: the stir and then the scoop in the pitcher are both 'manipulate pitcher'.
+    The operator confirms the proposal for each (it had confirmed the stir's and then never
+    the scoop's: the proposal had not changed)."""
+    w = HandWorld(station)
+    proposal = [float(VERBS.index("manipulate")), float(w.column("pitcher"))]
+    w.operator.GetInputPort("proposal").FixValue(w.context, proposal)
+    stir, scoop = 5, 6
+    assert w.operator.setup.primitives[stir].subverb == "stir"
+    assert w.operator.setup.primitives[scoop].subverb == "scoop"
+    # The spoon in the gripper, its bowl in the pitcher (the world of a stir).
+    w.held = w.handles.object_index("spoon")
+    w.put("spoon", lifted(w.X_WO["pitcher"], 0.05))
+    w.skip_to(stir)
+    t0 = w.context.get_time()
+    samples = w.run(t0 + 1.5)
+    assert samples[-1]["intent"][0] == stir
+    first = [s["t"] for s in samples if s["buttons"][0] > 0]
+    assert first, "the stir's proposal was not confirmed"
+    w.skip_to(scoop)
+    t1 = w.context.get_time()
+    again = [s["t"] for s in w.run(t1 + 1.5) if s["buttons"][0] > 0 and s["t"] > t1 + 0.1]
+    assert again, "the scoop's proposal (the same pair) was not confirmed"

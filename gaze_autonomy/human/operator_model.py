@@ -470,6 +470,10 @@ def _update_intent(setup, state, view, t_s, rng) -> Primitive | None:
     key = (state.index, prim.verb, prim.target, prim.held, recovery)
     if key != state.intent_key:
         state.intent_key = key
+        # A new intent looks at what the interface proposes afresh: the same pair proposed
+        # again for the next primitive (a stir, then a scoop in the same pitcher) is confirmed
+        # again.
+        state.proposal_seen = ()
         _begin_intent(setup, state, t_s, rng)
     return prim
 
