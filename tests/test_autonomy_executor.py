@@ -188,3 +188,34 @@ def test_a_target_in_two_slots_gets_the_larger_probability():
     p[1, 0], p[1, 2] = 0.3, 0.6
     out = pair_probabilities_by_name(p.ravel(), ("mug", "spoon", "mug", "table"))
     assert out[("move", "mug")] == 0.6
+
+
+@pytest.mark.parametrize("stage_label, outcome", [("retreat", "done"), ("carry", "aborted")])
+def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_holds(
+        parts, stage_label, outcome):
+    """The object is already released upright on the table when the retreat is stopped (the
+    operator saw it set down, moved on, and vetoed the retreat as not heading for the next
+    object): the record is 'done' with its post-condition met; a veto earlier is an abort."""
+    from gaze_autonomy.autonomy.executor import ExecutorState
+    from gaze_autonomy.autonomy.modes import ModeState
+    from gaze_autonomy.autonomy.primitives import Plan, PostCondition, PrimitiveRequest, Stage
+    from gaze_autonomy.autonomy.trajectory import JointState, plan_stop
+
+    handles, poses, planner = parts
+    executor, context = make(parts)
+    spoon = poses[int(handles.object_body("spoon").index())]
+    q = np.asarray(handles.q_home_rad, dtype=float)
+    still = plan_stop(JointState(q, np.zeros(7), np.zeros(7)), planner.limits)
+    post = PostCondition("placed", "spoon", "table",
+                         {"spot_W": spoon.translation()[:2], "table_z": planner.table_z})
+    plan = Plan(PrimitiveRequest("set_down", "table", "", None), "", "spoon",
+                [Stage(stage_label, "motion", still)], post, 0, 0.01)
+    state = ExecutorState(modes=ModeState(mode=Mode.EXECUTING, active=("set_down", "table")),
+                          plan=plan, trajectory=still, hold_q=q)
+    context.get_mutable_abstract_state(0).set_value(state)
+    executor.GetInputPort("buttons").FixValue(context, [0.0, 1.0, 0.0])  # veto
+    Simulator(executor, context).AdvanceTo(0.02)
+    assert mode(executor, context) == Mode.ABORTED
+    (record,) = executor.GetOutputPort("records").Eval(context)
+    assert record.outcome == outcome and record.post_condition_met == (outcome == "done")
+    assert "veto" in record.detail

@@ -324,8 +324,19 @@ class PrimitiveExecutor(LeafSystem):
         elif new_modes.mode == Mode.ABORTED and modes.mode in (Mode.EXECUTING, Mode.PLANNING):
             reason = new_modes.reason
             if state.plan is not None and modes.mode == Mode.EXECUTING:
-                state = replace(state, records=state.records + (
-                    self._record(state, "aborted", False, reason, t),))
+                # Stopped in the retreat, the primitive's work is behind it (a set-down's
+                # object released upright on the table): judged by its post-condition, not
+                # counted as aborted when that is met (the operator, seeing the object set down,
+                # moves on and may veto the retreat as not heading for the next object).
+                done = False
+                if state.plan.stages[state.stage].label == "retreat":
+                    done, detail = postconditions.check(
+                        state.plan.post, postconditions.Observation(X_WO, held),
+                        dict(state.monitor))
+                record = (self._record(state, "done", True, f"{detail}; retreat stopped: "
+                                       f"{reason}".lstrip("; "), t) if done
+                          else self._record(state, "aborted", False, reason, t))
+                state = replace(state, records=state.records + (record,))
             # A jerk-limited stop from where the command is now; the gripper keeps what it
             # holds (an aborted primitive never lets go in the air).
             stop = plan_stop(commanded(state, t), self._planner.limits).shifted(t)
