@@ -190,12 +190,15 @@ def test_a_target_in_two_slots_gets_the_larger_probability():
     assert out[("move", "mug")] == 0.6
 
 
-@pytest.mark.parametrize("stage_label, outcome", [("retreat", "done"), ("carry", "aborted")])
+@pytest.mark.parametrize("stages, outcome", [
+    (("carry", "release", "retreat"), "done"), (("carry", "release"), "done"),
+    (("carry",), "aborted")])
 def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_holds(
-        parts, stage_label, outcome):
-    """The object is already released upright on the table when the retreat is stopped (the
-    operator saw it set down, moved on, and vetoed the retreat as not heading for the next
-    object): the record is 'done' with its post-condition met; a veto earlier is an abort."""
+        parts, stages, outcome):
+    """The object is already released upright on the table when the release or the retreat
+    is stopped (the operator saw it set down, moved on, and vetoed the rest as not heading for
+    the next object): the record is 'done' with its post-condition met; a veto in the carry is
+    an abort."""
     from gaze_autonomy.autonomy.executor import ExecutorState
     from gaze_autonomy.autonomy.modes import ModeState
     from gaze_autonomy.autonomy.primitives import Plan, PostCondition, PrimitiveRequest, Stage
@@ -205,14 +208,21 @@ def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_hol
     executor, context = make(parts)
     spoon = poses[int(handles.object_body("spoon").index())]
     q = np.asarray(handles.q_home_rad, dtype=float)
-    still = plan_stop(JointState(q, np.zeros(7), np.zeros(7)), planner.limits)
+    # A motion that lasts a while (a stop from 0.2 rad/s), so that the veto comes during it.
+    still = plan_stop(JointState(q, np.full(7, 0.2), np.zeros(7)), planner.limits)
+    assert still.duration > 0.05
     post = PostCondition("placed", "spoon", "table",
                          {"spot_W": spoon.translation()[:2], "table_z": planner.table_z})
+    kinds = {"carry": "motion", "release": "release", "retreat": "motion"}
     plan = Plan(PrimitiveRequest("set_down", "table", "", None), "", "spoon",
-                [Stage(stage_label, "motion", still)], post, 0, 0.01)
+                [Stage(label, kinds[label], still if kinds[label] == "motion" else None)
+                 for label in ("carry", "release", "retreat")], post, 0, 0.01)
+    # Executing the last of ``stages`` (the veto comes there).
     state = ExecutorState(modes=ModeState(mode=Mode.EXECUTING, active=("set_down", "table")),
-                          plan=plan, trajectory=still, hold_q=q)
+                          plan=plan, stage=len(stages) - 1, trajectory=still, hold_q=q)
     context.get_mutable_abstract_state(0).set_value(state)
+    # The fingers still closed: a release stage waits for them to open.
+    executor.GetInputPort("gripper_state").FixValue(context, [0.0, 0.0])
     executor.GetInputPort("buttons").FixValue(context, [0.0, 1.0, 0.0])  # veto
     Simulator(executor, context).AdvanceTo(0.02)
     assert mode(executor, context) == Mode.ABORTED

@@ -324,12 +324,14 @@ class PrimitiveExecutor(LeafSystem):
         elif new_modes.mode == Mode.ABORTED and modes.mode in (Mode.EXECUTING, Mode.PLANNING):
             reason = new_modes.reason
             if state.plan is not None and modes.mode == Mode.EXECUTING:
-                # Stopped in the retreat, the primitive's work is behind it (a set-down's
-                # object released upright on the table): judged by its post-condition, not
-                # counted as aborted when that is met (the operator, seeing the object set down,
-                # moves on and may veto the retreat as not heading for the next object).
+                # Stopped in or after the release, the primitive's work is behind it (a
+                # set-down's object released upright on the table): judged by its
+                # post-condition, not counted as aborted when that is met (the operator, seeing
+                # the object set down, moves on and may veto the rest as not heading for the
+                # next object).
                 done = False
-                if state.plan.stages[state.stage].label == "retreat":
+                stages = state.plan.stages[:state.stage + 1]
+                if any(stage.kind == "release" for stage in stages):
                     done, detail = postconditions.check(
                         state.plan.post, postconditions.Observation(X_WO, held),
                         dict(state.monitor))
