@@ -1,12 +1,12 @@
 """``gaze-autonomy bench`` figures of the closed loop (meshcat off).
 
 ``loop_realtime_factor``: simulated seconds per wall second of the whole loop (station,
-operator, gaze systems, features, recogniser, executor, safety monitor) over a stretch of the
-powdered drink in which nothing triggers (the recogniser's first reach stays below the
-executor's threshold; see loop/README.md), so it times the loop's sensing and simulation
-without the executor's planning. ``loop_intent_realtime_factor``: the same stretch with the
-intent trigger (no features or network; the first reach is planned and executed in it, so
-its planning time is included). Both after the diagram is built; the build is
+operator, gaze systems, features, recogniser, executor, safety monitor) over the first 12 s
+of the powdered drink. Since the loop's recogniser output is calibrated (2026-12-17) its first
+reach fires in the stretch, so the executor's planning of it is included, as in
+``loop_intent_realtime_factor``: the same stretch with the intent trigger (no features or
+network; the first reach planned and executed). Before, nothing triggered in the
+recogniser's stretch and it timed sensing and simulation alone. Both after the diagram is built; the build is
 ``loop_build_s``.
 """
 
