@@ -6,8 +6,8 @@ of the powdered drink. Since the loop's recogniser output is calibrated (2026-12
 reach fires in the stretch, so the executor's planning of it is included, as in
 ``loop_intent_realtime_factor``: the same stretch with the intent trigger (no features or
 network; the first reach planned and executed). Before, nothing triggered in the
-recogniser's stretch and it timed sensing and simulation alone. Both after the diagram is built; the build is
-``loop_build_s``.
+recogniser's stretch and it timed sensing and simulation alone. Both after the diagram is
+built; the build is ``loop_build_s``.
 """
 
 import time
