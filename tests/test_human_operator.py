@@ -529,24 +529,33 @@ def test_a_lid_lowered_back_onto_its_seat_is_wrong_when_a_set_down_is_meant():
     assert not wrong_action(close, lowering[1], lowering[0])
 
 
+BOTTLE_NAMES = ("spray_bottle", "spray_bottle_cap", "sponge")
+P_BOTTLE, P_SPONGE = np.array([0.4, -0.1, 0.79]), np.array([0.7, -0.1, 0.75])
+Q_UP = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def _cap_seat_W() -> np.ndarray:
+    """Where the spray bottle's cap sits seated on the bottle at P_BOTTLE (world, m)."""
+    from gaze_autonomy.human.world_view import WorldView, seat_offset_m
+
+    probe = WorldView(0.0, BOTTLE_NAMES, np.vstack([P_BOTTLE, P_BOTTLE, P_SPONGE]),
+                      np.tile(Q_UP, (3, 1)), np.zeros(3), Q_UP, held=0)
+    return P_BOTTLE - seat_offset_m(probe, "spray_bottle_cap", "spray_bottle")[1] * np.array(
+        [0.0, 0.0, 1.0])
+
+
 def test_a_bottle_has_arrived_to_spray_only_when_its_nozzle_is_aimed_at_the_sponge():
     """Within range is not enough (the closed loop's cleaning_sponge: a pause of the carry
     within 0.4 m of the sponge was seen as arrived, the spray seen done in the move itself)."""
     from gaze_autonomy.human.activity import Primitive
-    from gaze_autonomy.human.world_view import WorldView, arrived, seat_offset_m
+    from gaze_autonomy.human.world_view import WorldView, arrived
 
-    names = ("spray_bottle", "spray_bottle_cap", "sponge")
-    p_bottle, p_sponge = np.array([0.4, -0.1, 0.79]), np.array([0.7, -0.1, 0.75])
-    up = np.array([1.0, 0.0, 0.0, 0.0])
-    probe = WorldView(0.0, names, np.vstack([p_bottle, p_bottle, p_sponge]), np.tile(up, (3, 1)),
-                      np.zeros(3), up, held=0)
-    seat = p_bottle - seat_offset_m(probe, "spray_bottle_cap", "spray_bottle")[1] * np.array(
-        [0.0, 0.0, 1.0])  # the cap seated on the bottle
+    seat = _cap_seat_W()  # the cap seated on the bottle
 
     def view(cap_yaw_rad):
         q_cap = np.array([np.cos(cap_yaw_rad / 2), 0.0, 0.0, np.sin(cap_yaw_rad / 2)])
-        return WorldView(0.0, names, np.vstack([p_bottle, seat, p_sponge]),
-                         np.vstack([up, q_cap, up]), p_bottle + [0, 0, 0.2], up, held=0)
+        return WorldView(0.0, BOTTLE_NAMES, np.vstack([P_BOTTLE, seat, P_SPONGE]),
+                         np.vstack([Q_UP, q_cap, Q_UP]), P_BOTTLE + [0, 0, 0.2], Q_UP, held=0)
 
     spray = Primitive(verb="manipulate", target="sponge", held="spray_bottle", subverb="spray")
     assert arrived(view(0.0), "spray_bottle", "sponge", spray)  # the nozzle (+x) at the sponge
@@ -623,16 +632,9 @@ def test_a_lift_is_done_when_the_tube_is_out_or_the_head_stopped_off_its_seat():
         Progress,
         WorldView,
         primitive_done,
-        seat_offset_m,
     )
 
-    names = ("spray_bottle", "spray_bottle_cap", "sponge")
-    p_bottle, p_sponge = np.array([0.4, -0.1, 0.79]), np.array([0.7, -0.1, 0.75])
-    up = np.array([1.0, 0.0, 0.0, 0.0])
-    probe = WorldView(0.0, names, np.vstack([p_bottle, p_bottle, p_sponge]), np.tile(up, (3, 1)),
-                      np.zeros(3), up, held=1)
-    seat = p_bottle - seat_offset_m(probe, "spray_bottle_cap", "spray_bottle")[1] * np.array(
-        [0.0, 0.0, 1.0])
+    seat = _cap_seat_W()
     lift = Primitive(verb="manipulate", target="spray_bottle", held="spray_bottle_cap",
                      subverb="lift")
 
@@ -640,8 +642,8 @@ def test_a_lift_is_done_when_the_tube_is_out_or_the_head_stopped_off_its_seat():
         progress, previous = Progress(), None
         for k, h in enumerate(heights):
             p_cap = seat + [0.0, 0.0, h]
-            view = WorldView(k * DT, names, np.vstack([p_bottle, p_cap, p_sponge]),
-                             np.tile(up, (3, 1)), p_cap + [0.0, 0.0, 0.05], up, held=1)
+            view = WorldView(k * DT, BOTTLE_NAMES, np.vstack([P_BOTTLE, p_cap, P_SPONGE]),
+                             np.tile(Q_UP, (3, 1)), p_cap + [0.0, 0.0, 0.05], Q_UP, held=1)
             done, progress = primitive_done(lift, None, view, previous, progress, 0.75)
             if done:
                 return k * DT, h

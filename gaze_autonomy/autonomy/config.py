@@ -113,6 +113,10 @@ class AffordanceTable:
             return f"manipulate {target} with {held}: not in the affordance table"
         return ""
 
+    def disallowed(self, pairs, held: str, table: str = "table") -> frozenset:
+        """The (verb, target) pairs among ``pairs`` that :meth:`refusal` rules out."""
+        return frozenset(k for k in pairs if self.refusal(k[0], k[1], held, table))
+
 
 def _load_typed(path: Path, schema: type, kind: str):
     from pydrake.common.yaml import yaml_load_typed

@@ -243,8 +243,7 @@ class PrimitiveExecutor(LeafSystem):
         """The pairs the gripper's content and the affordance table rule out now."""
         if not self._config.allowable_only:
             return frozenset()
-        refusal = self._planner.affordances.refusal
-        return frozenset(k for k in probabilities if refusal(k[0], k[1], held, TABLE))
+        return self._planner.affordances.disallowed(probabilities, held, TABLE)
 
     def _snapshot(self, context, state: ExecutorState, t: float) -> WorldSnapshot:
         X_WO, held, _, X_WG = self._observe(context)
@@ -329,15 +328,14 @@ class PrimitiveExecutor(LeafSystem):
                 # post-condition, not counted as aborted when that is met (the operator, seeing
                 # the object set down, moves on and may veto the rest as not heading for the
                 # next object).
-                done = False
-                stages = state.plan.stages[:state.stage + 1]
-                if any(stage.kind == "release" for stage in stages):
-                    done, detail = postconditions.check(
-                        state.plan.post, postconditions.Observation(X_WO, held),
-                        dict(state.monitor))
-                record = (self._record(state, "done", True, f"{detail}; retreat stopped: "
-                                       f"{reason}".lstrip("; "), t) if done
-                          else self._record(state, "aborted", False, reason, t))
+                released = any(stage.kind == "release"
+                               for stage in state.plan.stages[:state.stage + 1])
+                met, detail = (postconditions.check(
+                    state.plan.post, postconditions.Observation(X_WO, held),
+                    dict(state.monitor)) if released else (False, ""))
+                record = (self._record(state, "done", True,
+                                       f"{detail}; stopped after the release: {reason}", t)
+                          if met else self._record(state, "aborted", False, reason, t))
                 state = replace(state, records=state.records + (record,))
             # A jerk-limited stop from where the command is now; the gripper keeps what it
             # holds (an aborted primitive never lets go in the air).

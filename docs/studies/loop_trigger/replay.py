@@ -44,12 +44,10 @@ def load_stream(path: Path) -> dict:
 def prepared(stream: dict, affordances) -> list[tuple]:
     """Per sample: (t_s, {(verb, target): P}, the pairs the gripper's content rules out, the
     intent (verb, target), idle) — computed once per stream, not once per rule."""
-    refusal = affordances.refusal
     rows = []
     for i, t in enumerate(stream["t_s"]):
         p = pair_probabilities_by_name(stream["pair"][i], tuple(stream["slots"][i]))
-        held = str(stream["held"][i])
-        disallowed = frozenset(k for k in p if refusal(k[0], k[1], held, TABLE))
+        disallowed = affordances.disallowed(p, str(stream["held"][i]), TABLE)
         intent = (str(stream["intent_verb"][i]), str(stream["intent_target"][i]))
         rows.append((float(t), p, disallowed, intent, bool(stream["idle"][i])))
     return rows
