@@ -23,7 +23,7 @@ from gaze_autonomy.activity_objects import activity_names
 from gaze_autonomy.evaluation.metrics import class_scores
 from gaze_autonomy.features.dataset import load_trials
 from gaze_autonomy.io_atomic import write_text_atomic
-from gaze_autonomy.recognition.predict import default_loop_model_dir
+from gaze_autonomy.recognition.predict import default_loop_model_dir, predict_trial
 from gaze_autonomy.recognition.training import calibrate, load_run
 
 TEST_SUBJECTS = ["s03", "s10"]
@@ -49,8 +49,6 @@ def main() -> None:
     raw, labels, resting = [], [], []
     for t in trials:
         x_valid = np.flatnonzero(t.valid)
-        from gaze_autonomy.recognition.predict import predict_trial
-
         raw.append(predict_trial(trained, t).pair_probs)
         labels.append(t.label)
         go = t.channels[:, :, 0]

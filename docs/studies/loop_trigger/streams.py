@@ -43,16 +43,12 @@ class StreamRecorder:
         self.rows = {k: [] for k in ("t_s", "intent_verb", "intent_target", "idle", "held",
                                      "gaze_object", "pair", "slots")}
         self._last = None
-        rec = parts.recogniser
         self._pair_port = parts.recogniser_adapter.GetOutputPort("pair_probabilities")
         self._names_port = parts.recogniser_adapter.GetOutputPort("target_names")
-        self._rec_pair = rec.GetOutputPort("pair_probabilities")
         self._go_port = parts.sensor.GetOutputPort("gaze_object_index")
         self._grasp = parts.station.GetOutputPort("grasp.state")
 
     def __call__(self, root):
-        rec_ctx = self.parts.recogniser.GetMyContextFromRoot(root)
-        raw = self._rec_pair.Eval(rec_ctx)
         t = root.get_time()
         key = round(t * 60.0)
         if key == self._last:
@@ -79,7 +75,6 @@ class StreamRecorder:
         r["gaze_object"].append(columns[go] if 0 <= go < len(columns) else "")
         r["pair"].append(np.asarray(self._pair_port.Eval(ad_ctx), dtype=float))
         r["slots"].append(tuple(self._names_port.Eval(ad_ctx)))
-        del raw
         return []
 
 
