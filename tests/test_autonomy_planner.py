@@ -167,3 +167,56 @@ def test_reach_transit_goes_over_a_tall_object_in_the_way(planner):
     z = [scene.X_WG(qk)[2, 3] for qk in q]
     assert max(z) >= top + 0.05
     assert reach.min_clearance_m >= 0.0
+
+
+@pytest.mark.parametrize("depth_m", [0.006, 0.02])
+def test_the_executors_scoop_in_the_coffee_can_is_seen_as_a_scoop(monkeypatch, depth_m):
+    """In the closed loop the spoon sits in the gripper so that the coffee can's rim leaves
+    room for the shallowest dip only (6 mm; 12 and 20 mm: 'clearance -1.7 mm'); that scoop
+    came back up 8 mm and the operator, watching for a dip and lift, never saw it done (the
+    loop waited its 30 s patience, twice an instant coffee). The scoop now ends with the bowl
+    SCOOP_RISE_M above where it dipped in, still inside the can, and a person sees it."""
+    from gaze_autonomy.autonomy import primitives
+    from gaze_autonomy.autonomy.primitives import SCOOP_RISE_M
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import Progress, WorldView, primitive_done
+    from gaze_autonomy.transforms import matrix_to_quat
+
+    planner = PrimitivePlanner(PlanningWorld(load_scenario("instant_coffee")), load_affordances())
+    snapshot = planner.world.initial_snapshot()
+    X_WL = snapshot.object_poses_W["coffee_can_lid"].copy()
+    X_WL[:3, 3] = (0.45, 0.25, planner.table_z)  # the lid off, on the table
+    snapshot.object_poses_W = {**snapshot.object_poses_W, "coffee_can_lid": X_WL}
+    for request in (PrimitiveRequest("reach", "spoon"), PrimitiveRequest("move", "coffee_can")):
+        plan = planner.plan(snapshot, request)
+        assert isinstance(plan, Plan), plan.reason
+        snapshot = planned_outcome(planner.world, snapshot, plan)
+    monkeypatch.setattr(primitives, "SCOOP_DEPTHS_M", (depth_m,))
+    scoop = planner.plan(snapshot, PrimitiveRequest("manipulate", "coffee_can"))
+    assert isinstance(scoop, Plan) and scoop.subverb == "scoop", scoop
+    assert scoop.post.params["depth_m"] == depth_m
+    assert_within_limits(planner, snapshot, scoop)
+
+    scene = planner.world.scene("spoon")
+    names = tuple(snapshot.object_poses_W)
+    i_spoon = names.index("spoon")
+    prim = Primitive(verb="manipulate", target="coffee_can", held="spoon", subverb="scoop")
+    progress, previous, seen, bowl_z = Progress(), None, None, []
+    _, q, _, _ = scoop.stages[0].trajectory.sample(1 / 60)
+    q = np.vstack([q, np.repeat(q[-1:], 30, axis=0)])  # and at rest for 0.5 s
+    for k, qk in enumerate(q):
+        X_WG = scene.X_WG(qk)
+        poses = {**snapshot.object_poses_W, "spoon": X_WG @ snapshot.X_GO}
+        bowl_z.append((poses["spoon"] @ geo.frame_in_object("spoon", "bowl"))[2, 3])
+        p = np.array([poses[n][:3, 3] for n in names])
+        quats = np.array([matrix_to_quat(poses[n][:3, :3]) for n in names])
+        view = WorldView(k / 60, names, p, quats, X_WG[:3, 3], matrix_to_quat(X_WG[:3, :3]),
+                         held=i_spoon)
+        done, progress = primitive_done(prim, None, view, previous, progress, planner.table_z)
+        if done and seen is None:
+            seen = k / 60
+        previous = view
+    assert bowl_z[-1] >= bowl_z[0] + SCOOP_RISE_M - 0.002  # lifted out of the contents ...
+    _, rim = geo.mouth("coffee_can")
+    assert bowl_z[-1] < snapshot.object_poses_W["coffee_can"][2, 3] + rim  # ... still inside
+    assert seen is not None, f"not seen: {progress}"

@@ -107,6 +107,11 @@ STIR_RADIUS_M = 0.010
 STIR_CIRCLES = 2
 STIR_POINTS_PER_CIRCLE = 8
 SCOOP_DEPTHS_M = (0.02, 0.012, 0.006)
+# A scoop ends with the bowl lifted this far above where it dipped in (out of the contents;
+# the bowl stays inside the container: it went in SPOON_DEPTH_BELOW_RIM_M below the rim).
+# Without it, a 6 mm dip (the coffee can's rim leaves no room for more) came back up 8 mm, and
+# a person watching saw no scoop (human/world_view.py: SCOOP_SEEN_UP_M).
+SCOOP_RISE_M = 0.015
 DROP_ROLL_DEG = 45.0
 POUR_TILT_RAD = {"pitcher": np.deg2rad(60.0), "spray_bottle": np.deg2rad(75.0)}
 POUR_POINT = {"pitcher": ("spout", (-1.0, 0.0, 0.0)), "spray_bottle": ("lid_seat", (1.0, 0, 0))}
@@ -839,8 +844,9 @@ class PrimitivePlanner:
         return [self._motion("stir", trajectory, monitored=True)], post, clearance
 
     def _manipulate_scoop(self, scene, snapshot, start, held, target):
-        """Dip the bowl, drag it toward the container's axis, lift it back tilted up; the
-        deepest dip whose path keeps the gripper clear of the rim."""
+        """Dip the bowl, drag it toward the container's axis, lift it back tilted up and
+        SCOOP_RISE_M higher than it began; the deepest dip whose path keeps the gripper clear
+        of the rim."""
         X_WS = scene.X_WO(held, snapshot.q)
         axis_W = snapshot.object_poses_W[target][:3, 3]
         toward = axis_W[:2] - self._bowl_in(X_WS)[:2]
@@ -853,8 +859,8 @@ class PrimitivePlanner:
         for depth in SCOOP_DEPTHS_M:
             down = geo.translated(X_WS, (0, 0, -depth))
             drag = geo.translated(down, drag_W)
-            up = geo.rotate_about(geo.translated(drag, (0, 0, depth)), self._bowl_in(drag),
-                                  tilt_axis, np.deg2rad(-15.0))
+            lifted = geo.translated(drag, (0, 0, depth + SCOOP_RISE_M))
+            up = geo.rotate_about(lifted, self._bowl_in(lifted), tilt_axis, np.deg2rad(-15.0))
             poses = [*geo.interpolate_poses(X_WS, down, 0.01), drag,
                      *geo.interpolate_poses(drag, up, 0.01)]
             try:
