@@ -261,7 +261,8 @@ def test_the_eyes_follow_a_carried_object_to_where_it_goes(station):
     op = w.operator
     w.skip_to(4)  # reach lid, open, set down, reach spoon: done
     start = w.X_WG.translation().copy()
-    goal = w.X_WO["pitcher"].translation() + [0.0, 0.0, 0.35]
+    # The spoon ends with its bowl 2 cm above the pitcher's rim, where a person's move ends.
+    goal = w.X_WO["pitcher"].translation() + [0.0, 0.0, 0.29]
 
     def carry(t):
         s = np.clip((t - 1.0) / 2.0, 0.0, 1.0)
@@ -281,6 +282,31 @@ def test_the_eyes_follow_a_carried_object_to_where_it_goes(station):
     assert np.ptp(p_spoon[:, 2]) > 0.05
     # Over the pitcher and at rest: the move is seen done; next, stir.
     assert w.run(3.5, carry)[-1]["intent"][0] == 5
+
+
+def test_a_spoon_paused_high_over_its_container_has_not_arrived_yet():
+    """The executor's carry stops 5 cm above everything on the way before it descends into
+    the mug: a spoon at rest there has not arrived for a drop (seen as arrived, the drop was
+    judged from the descent on and never seen done); with its bowl at the rim it has."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.manipulation import tool_point
+    from gaze_autonomy.scene.catalogue import object_spec
+
+    drop = Primitive(verb="manipulate", target="mug", held="spoon", subverb="drop")
+    move = Primitive(verb="move", target="mug", held="spoon")
+    mug_W = np.array([0.22, -0.2, 0.75])
+    top = mug_W[2] + object_spec("mug").extents_m[2]
+    R = np.eye(3)
+    s = np.linspace(0.0, 1.0, 60)[:, None]
+
+    def carried_to(bowl_z):
+        end = np.array([0.22, -0.2, bowl_z]) - tool_point("spoon")
+        start = end + [0.15, 0.1, 0.0]
+        return [(p, R) for p in [*(start + s * (end - start)), *[end] * 30]]
+
+    names = ("pitcher", "mug", "spoon")
+    assert _first_seen_done(move, carried_to(top + 0.06), names, drop) is None
+    assert _first_seen_done(move, carried_to(top + 0.02), names, drop) is not None
 
 
 def test_same_seed_same_operator_and_runs_differ(station):
@@ -462,7 +488,7 @@ def test_a_move_arrives_over_its_target_or_low_over_the_table():
     assert not arrived(view(np.array([0.5, 0.2, 0.95])), "spoon", "table", None)
 
 
-def _first_seen_done(prim, spoon_poses, names=("pitcher", "mug", "spoon")):
+def _first_seen_done(prim, spoon_poses, names=("pitcher", "mug", "spoon"), next_prim=None):
     """Time (s) at which ``prim`` is first seen done while the held spoon follows
     ``spoon_poses`` [(p_WO, R_WO)] at 60 Hz (the gripper 10 cm above it); None if never."""
     from gaze_autonomy.human.world_view import Progress, WorldView, primitive_done
@@ -474,7 +500,7 @@ def _first_seen_done(prim, spoon_poses, names=("pitcher", "mug", "spoon")):
         q = RotationMatrix(R).ToQuaternion().wxyz()
         view = WorldView(k * DT, names, np.vstack([p_fixed, p]), np.vstack([q_up, q_up, q]),
                          p + [0.0, 0.0, 0.1], q, held=2)
-        done, progress = primitive_done(prim, None, view, previous, progress, 0.75)
+        done, progress = primitive_done(prim, next_prim, view, previous, progress, 0.75)
         if done:
             return k * DT
         previous = view

@@ -9,7 +9,8 @@ judges a primitive by its post-condition as a person would see it:
 - reach X: X is held;
 - move H to T: H was seen carried, and has arrived, at rest, where the next act on T starts
   (its working part — the spoon's bowl, the pitcher's spout, a lid — over T's opening; a
-  sprayer within range with its nozzle aimed at T), or beside T;
+  sprayer within range with its nozzle aimed at T; a spoon's bowl no more than
+  SPOON_ARRIVED_ABOVE_TOP_M over T's top), or beside T;
 - set down H: H is upright on the table, at rest, and released;
 - open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out,
   or off the seat and stopped there);
@@ -74,6 +75,13 @@ HEADING_STEP_M = 0.002
 HEADING_MAX_STEP_RAD = np.pi / 2
 # A spoon stirs and scoops with its bowl inside the container: at most this above the rim (m).
 SPOON_INSIDE_ABOVE_TOP_M = 0.02
+# A spoon carried to a container for a stir, scoop or drop has arrived once its bowl is this
+# low over the top (m): a person's move ends with it 3 cm above the rim (human/manipulation.py,
+# ABOVE_RIM_M), the executor's goes in below the rim; the executor's carry pauses at least
+# 5 cm above everything on the way (CARRY_MARGIN_M) before it descends, which is not there yet
+# (seen as arrived, the act that followed was judged from the descent on, and a drop was
+# never seen done).
+SPOON_ARRIVED_ABOVE_TOP_M = 0.04
 # A drop's roll is over when the spoon is back: rolled this far from how it came in, then
 # back within DROP_BACK_RAD (a pause at the far end of the roll is not its end).
 DROP_BACK_RAD = np.deg2rad(12.0)
@@ -295,7 +303,12 @@ def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None
         return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M and aimed_at(view, held, target))
     if subverb:
         extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
-        return over_target(view, working_point_W(view, held, subverb), target, extra)
+        point = working_point_W(view, held, subverb)
+        if subverb in ("stir", "scoop", "drop"):
+            top = float(view.pose(target)[0][2]) + float(_spec(target).extents_m[2])
+            if point[2] > top + SPOON_ARRIVED_ABOVE_TOP_M:
+                return False
+        return over_target(view, point, target, extra)
     d = view.pose(held)[0] - view.pose(target)[0]
     return bool(np.hypot(d[0], d[1]) < footprint_m(target) + footprint_m(held) + BESIDE_M)
 
