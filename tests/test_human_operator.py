@@ -707,3 +707,36 @@ def test_the_same_pair_proposed_for_the_next_primitive_is_confirmed_again(statio
     t1 = w.context.get_time()
     again = [s["t"] for s in w.run(t1 + 1.5) if s["buttons"][0] > 0 and s["t"] > t1 + 0.1]
     assert again, "the scoop's proposal (the same pair) was not confirmed"
+
+
+def test_a_wobble_is_neither_a_stop_nor_a_spray():
+    """The closed loop's cleaning sponge (intent trigger): the heavy bottle wobbled in the
+    gripper, its speed dipped below the rest speed for a frame while it was carried high
+    over the table, already within spraying range and aimed; the move was seen done there,
+    and the rest of the carry's turning was taken for the spray's nods. A bottle arrives to
+    spray once lowered, and a spray needs it turned away from how it came in
+    (SPRAY_SEEN_AWAY_RAD)."""
+    from gaze_autonomy.human.activity import Primitive
+
+    names = ("sponge", "mug", "spray_bottle")  # _first_seen_done's sponge at (0.3, 0, 0.75)
+    move = Primitive(verb="move", target="sponge", held="spray_bottle")
+    spray = Primitive(verb="manipulate", target="sponge", held="spray_bottle", subverb="spray")
+    R = np.eye(3)
+    start, above, end = (np.array([0.55, 0.2, 1.0]), np.array([0.3, 0.2, 1.0]),
+                         np.array([0.3, 0.2, 0.79]))
+    across = [start + (above - start) * k / 100 for k in range(101)]  # 0.25 m in 1.7 s
+    across[60] = across[59]  # a frame without motion, already within range and aimed
+    down = [above + (end - above) * k / 50 for k in range(1, 51)]
+    assert _first_seen_done(move, [(p, R) for p in across], names, spray) is None
+    t = _first_seen_done(move, [(p, R) for p in across + down + [end] * 30], names, spray)
+    assert t is not None and t >= 2.5
+
+    t_s = np.arange(180) / 60
+    wobble = [RotationMatrix.MakeXRotation(np.deg2rad(1.0) * np.sin(4 * np.pi * t)).matrix()
+              for t in t_s]  # +-1 degree at 2 Hz for 3 s
+    assert _first_seen_done(spray, [(end, Rk) for Rk in wobble] + [(end, R)] * 30,
+                            names) is None
+    nods = np.deg2rad(5.0) * np.abs(np.sin(2 * np.pi * t_s))  # three 5-degree nods in 3 s
+    t = _first_seen_done(spray, [(end, RotationMatrix.MakeYRotation(a).matrix())
+                                 for a in nods] + [(end, R)] * 30, names)
+    assert t is not None

@@ -9,7 +9,7 @@ judges a primitive by its post-condition as a person would see it:
 - reach X: X is held;
 - move H to T: H was seen carried, and has arrived, at rest, where the next act on T starts
   (its working part — the spoon's bowl, the pitcher's spout, a lid — over T's opening; a
-  sprayer within range with its nozzle aimed at T; a spoon's bowl no more than
+  sprayer within range, low over the table, its nozzle aimed at T; a spoon's bowl no more than
   SPOON_ARRIVED_ABOVE_TOP_M over T's top), or beside T;
 - set down H: H is upright on the table, at rest, and released;
 - open / unscrew / lift: the lid or cap is held off its container's seat (lift: dip tube out,
@@ -17,7 +17,8 @@ judges a primitive by its post-condition as a person would see it:
 - close / screw: it sits on the seat, released; insert: it is back on the seat, still held;
 - stir / scoop / drop / pour / spray: H worked in T's region (seen moving there, then in it
   for ACT_SEEN_SHARE of the act's nominal time, with the act's own motion: a stir's circling,
-  a scoop's dip and lift, a drop's roll and return, a spray's nods; pour: tilted past
+  a scoop's dip and lift, a drop's roll and return, a spray's nods (turned away from how it
+  came in by SPRAY_SEEN_AWAY_RAD, not a wobble's turning); pour: tilted past
   POUR_SEEN_TILT_RAD and back upright) and then stayed at rest for STILL_S or left.
 
 A wrong primitive is seen as a person sees it: the gripper closing in on an object other than
@@ -95,6 +96,10 @@ STILL_SPEED_M_S = 0.01
 STILL_ANGULAR_RAD_S = np.deg2rad(4.0)
 STILL_S = 0.12
 POUR_SEEN_TILT_RAD = np.deg2rad(45.0)
+# A spray is seen in its nods: the bottle turned this far from how it came in (a person's
+# nods are 4-6 degrees, the executor's tilt to aim tens of degrees) as well as TURN_SEEN_RAD
+# of turning in all (a heavy bottle's wobble in the gripper adds up turning, never this far).
+SPRAY_SEEN_AWAY_RAD = np.deg2rad(3.5)
 SPRAY_RANGE_M = 0.4
 # A sprayer is aimed at a target when its nozzle's heading (the sprayer's +x) points within
 # this angle of it, horizontally.
@@ -299,8 +304,12 @@ def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None
         horizontal, vertical = seat_offset_m(view, held, target)
         return horizontal < SEAT_RADIUS_M and -0.01 < vertical < ARRIVED_ABOVE_TOP_M
     if subverb == "spray":
+        # Within range, aimed, and lowered to spray: a bottle is carried above everything on
+        # the way, already within range and aimed, and it wobbles in the gripper; a frame
+        # without motion up there is not where the carry ends.
         d = view.pose(held)[0] - view.pose(target)[0]
-        return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M and aimed_at(view, held, target))
+        low = view.pose(held)[0][2] - _table_z(view, held) < TABLE_HOVER_M
+        return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M and low and aimed_at(view, held, target))
     if subverb:
         extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
         point = working_point_W(view, held, subverb)
@@ -501,7 +510,10 @@ def _act_seen(subverb: str, progress: Progress, tilt_now_rad: float) -> bool:
         return progress.path_up_m >= SCOOP_SEEN_UP_M and progress.turn_rad >= SCOOP_SEEN_TURN_RAD
     if subverb == "pour":
         return progress.max_tilt_rad > POUR_SEEN_TILT_RAD and tilt_now_rad < UPRIGHT_RAD
-    return progress.turn_rad >= TURN_SEEN_RAD.get(subverb, 0.0)  # spray
+    if subverb == "spray":
+        return (progress.turn_rad >= TURN_SEEN_RAD["spray"]
+                and progress.away_max_rad >= SPRAY_SEEN_AWAY_RAD)
+    return progress.turn_rad >= TURN_SEEN_RAD.get(subverb, 0.0)
 
 
 # A distance shrinking by more than this between two views counts as an approach (m).
