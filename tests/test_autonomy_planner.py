@@ -63,6 +63,69 @@ def test_reach_spoon_then_move_it_into_the_mug_within_limits(planner):
     assert np.hypot(p[0], p[1]) < r and 0 < p[2] < rim
 
 
+def test_a_manipulation_starts_only_where_the_move_left_the_object(planner):
+    """The recogniser names the next act's target before the move there is done ("scoop
+    the coffee can" with the spoon still in the mug); each act is planned from where the
+    object is, so it would have scooped the mug. Refused with a reason, no motion."""
+    snapshot = planner.world.initial_snapshot()
+    holding = planned_outcome(planner.world, snapshot,
+                              planner.plan(snapshot, PrimitiveRequest("reach", "spoon")))
+    for subverb in ("stir", "scoop"):  # (a drop needs a loaded spoon first)
+        early = planner.plan(holding, PrimitiveRequest("manipulate", "mug", subverb=subverb))
+        assert isinstance(early, Refusal), subverb
+        assert "bowl is not in the mug" in early.reason, early.reason
+    moved = planned_outcome(planner.world, holding,
+                            planner.plan(holding, PrimitiveRequest("move", "mug")))
+    stir = planner.plan(moved, PrimitiveRequest("manipulate", "mug", subverb="stir"))
+    assert isinstance(stir, Plan), stir.reason
+    # In the mug, not in the pitcher.
+    other = planner.plan(moved, PrimitiveRequest("manipulate", "pitcher", subverb="stir"))
+    assert isinstance(other, Refusal) and "not in the pitcher" in other.reason
+
+
+def test_a_spoon_drops_only_what_it_scooped(planner):
+    """Stir and scoop with an empty spoon, drop with a loaded one (the affordance table's
+    'loaded' / 'empty'); the load follows the executor's records (``held_load``) and the
+    dry run (``planned_outcome``). A recogniser firing "manipulate the mug" again after the
+    drop had the spoon drop nothing, and a second scoop fired with the spoon full."""
+    from gaze_autonomy.autonomy.executor import PrimitiveRecord
+    from gaze_autonomy.autonomy.primitives import held_load
+
+    snapshot = planner.world.initial_snapshot()
+    X_WL = snapshot.object_poses_W["pitcher_lid"].copy()
+    X_WL[:3, 3] = (0.45, 0.25, planner.table_z)  # the lid off, on the table
+    snapshot.object_poses_W = {**snapshot.object_poses_W, "pitcher_lid": X_WL}
+    holding = planned_outcome(planner.world, snapshot,
+                              planner.plan(snapshot, PrimitiveRequest("reach", "spoon")))
+    in_pitcher = planned_outcome(planner.world, holding,
+                                 planner.plan(holding, PrimitiveRequest("move", "pitcher")))
+    assert in_pitcher.held_load == ""
+    drop = planner.plan(in_pitcher, PrimitiveRequest("manipulate", "pitcher", subverb="drop"))
+    assert isinstance(drop, Refusal) and "the spoon empty" in drop.reason
+    scoop = planner.plan(in_pitcher, PrimitiveRequest("manipulate", "pitcher", subverb="scoop"))
+    assert isinstance(scoop, Plan), scoop.reason
+    loaded = planned_outcome(planner.world, in_pitcher, scoop)
+    assert loaded.held_load == "pitcher"
+    again = planner.plan(loaded, PrimitiveRequest("manipulate", "pitcher"))
+    assert isinstance(again, Plan) and again.subverb == "drop"  # the only one that fits
+    refused = planner.plan(loaded, PrimitiveRequest("manipulate", "pitcher", subverb="scoop"))
+    assert isinstance(refused, Refusal) and "carries what it scooped" in refused.reason
+
+    def record(verb, subverb="", held="spoon", met=True, outcome="done"):
+        return PrimitiveRecord(verb, "pitcher", subverb, held, outcome, met, "")
+
+    records = [record("reach", held=""), record("move"), record("manipulate", "stir")]
+    assert held_load(records, "spoon") == ""
+    records.append(record("manipulate", "scoop"))
+    assert held_load(records, "spoon") == "pitcher"
+    assert held_load(records + [record("manipulate", "drop", outcome="aborted")],
+                     "spoon") == "pitcher"
+    assert held_load(records + [record("manipulate", "drop")], "spoon") == ""
+    assert held_load(records + [record("set_down"), record("reach", held="")], "spoon") == ""
+    assert held_load(records[:-1] + [record("manipulate", "scoop", met=False)], "spoon") == ""
+    assert held_load(records, "") == ""
+
+
 @pytest.mark.parametrize(("verb", "target", "held", "match"), [
     ("reach", "cup", "", "target 'cup' is not in the scene"),
     ("reach", "table", "", "cannot be grasped"),

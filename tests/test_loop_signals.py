@@ -87,6 +87,20 @@ def test_the_recipe_gives_the_next_manipulation_of_the_held_object_on_its_target
     assert signals.script_subverb(script, records, "", "pitcher") == ""
 
 
+def test_the_recipe_does_not_run_ahead_of_what_was_done():
+    """Instant coffee: the mug gets drop, drop, stir. A stir fired again while the recipe
+    waited for the first drop had moved it on to the second drop and then to stir; it no
+    longer counts."""
+    script = signals.script_manipulations(load_activity("instant_coffee").primitives("dominant"))
+    assert [s for h, t, s in script if (h, t) == ("spoon", "mug")] == ["drop", "drop", "stir"]
+    records = [_done("manipulate", "mug", "spoon", "stir")] * 3
+    assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
+    records.append(_done("manipulate", "mug", "spoon", "drop"))
+    assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
+    records.append(_done("manipulate", "mug", "spoon", "drop"))
+    assert signals.script_subverb(script, records, "spoon", "mug") == "stir"
+
+
 def test_the_favoured_manipulation_target_and_the_proposal():
     p = np.zeros((4, 4))
     p[VERBS.index("manipulate"), 2] = 0.4

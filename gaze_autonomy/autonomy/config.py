@@ -21,7 +21,7 @@ DEFAULT_AFFORDANCES = CONFIG_DIR / "affordances.yaml"
 MOVE_GOALS = ("spoon_into", "spout_over", "above_seat", "aim_at")
 SUBVERBS = ("stir", "scoop", "drop", "pour", "spray", "open", "close", "unscrew", "lift",
             "insert", "screw")
-WHEN = ("", "held_seated", "held_unseated")
+WHEN = ("", "held_seated", "held_unseated", "loaded", "empty")
 
 
 @dataclass

@@ -16,7 +16,13 @@ from pydrake.systems.framework import LeafSystem
 from gaze_autonomy.autonomy import postconditions
 from gaze_autonomy.autonomy.config import ExecutorConfig
 from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
-from gaze_autonomy.autonomy.primitives import TABLE, Plan, PrimitivePlanner, PrimitiveRequest
+from gaze_autonomy.autonomy.primitives import (
+    TABLE,
+    Plan,
+    PrimitivePlanner,
+    PrimitiveRequest,
+    held_load,
+)
 from gaze_autonomy.autonomy.trajectory import JointState, JointTrajectory, plan_stop
 from gaze_autonomy.autonomy.world import WorldSnapshot
 from gaze_autonomy.errors import SceneError
@@ -250,7 +256,8 @@ class PrimitiveExecutor(LeafSystem):
         cmd = commanded(state, t)
         X_GO = np.linalg.inv(X_WG) @ X_WO[held] if held else None
         return WorldSnapshot(q=cmd.q, v=cmd.v, a=cmd.a, object_poses_W=X_WO, held=held,
-                             X_GO=X_GO, gripper_width_m=float(self._gripper.Eval(context)[0]))
+                             X_GO=X_GO, gripper_width_m=float(self._gripper.Eval(context)[0]),
+                             held_load=held_load(state.records, held))
 
     def _record(self, state: ExecutorState, outcome, met, detail, t) -> PrimitiveRecord:
         plan = state.plan

@@ -119,6 +119,9 @@ POUR_HOLD_S = 0.8
 POUR_ABOVE_RIM_M = 0.03
 SPRAY_DISTANCES_M = (0.25, 0.20, 0.15)
 SPRAY_HOLD_S = 1.0
+# How far outside its working place a held object may be for a manipulation to start (m):
+# _check_at_target.
+AT_TARGET_TOL_M = 0.02
 # How far the aimed bottle may turn from facing the target (the spray tilt then aims it).
 AIM_TOL_RAD = np.deg2rad(8.0)
 ABOVE_SEAT_M = 0.03
@@ -781,10 +784,41 @@ class PrimitivePlanner:
             raise _Refuse(f"manipulate {target} holding {held}: not in the affordance table")
         subverb = self._choose_subverb(snapshot, request, rules)
         scene = self.world.posed(snapshot)
+        self._check_at_target(scene, snapshot, held, target, subverb)
         start = self._start_state(snapshot)
         method = getattr(self, f"_manipulate_{subverb}")
         stages, post, clearance = method(scene, snapshot, start, held, target)
         return Plan(request, subverb, held, stages, post, 0, clearance)
+
+    def _check_at_target(self, scene, snapshot, held, target, subverb):
+        """A manipulation works where the move left the held object: a spoon's bowl in the
+        container's mouth (stir, scoop, drop), a pour point over it (pour), a sprayer within
+        spraying range (spray). Elsewhere it is refused, no motion: each act is planned from
+        where the object is, so a scoop "in the coffee can" with the spoon in the mug would
+        scoop the mug (the recogniser names the next act's target while the move is still
+        to come). Lids and caps are judged by their seat (``_choose_subverb``)."""
+        X_WH = scene.X_WO(held, snapshot.q)
+        X_TW = np.linalg.inv(snapshot.object_poses_W[target])
+        if subverb in ("stir", "scoop", "drop", "pour"):
+            r, rim = geo.mouth(target)
+            if subverb == "pour":
+                p_T = (X_TW @ X_WH @ geo.frame_in_object(held, POUR_POINT[held][0]))[:3, 3]
+                ok = np.hypot(p_T[0], p_T[1]) <= r + AT_TARGET_TOL_M and p_T[2] >= rim
+                where = f"its {POUR_POINT[held][0]} is not over the {target}'s mouth"
+            else:
+                p_T = (X_TW @ np.append(self._bowl_in(X_WH), 1.0))[:3]
+                ok = (np.hypot(p_T[0], p_T[1]) <= r and
+                      0.0 <= p_T[2] <= rim + AT_TARGET_TOL_M)
+                where = f"its bowl is not in the {target}"
+        elif subverb == "spray":
+            d = snapshot.object_poses_W[target][:2, 3] - X_WH[:2, 3]
+            ok = np.hypot(*d) <= max(SPRAY_DISTANCES_M) + AT_TARGET_TOL_M
+            where = f"it is not within spraying range of the {target}"
+        else:
+            return
+        if not ok:
+            raise _Refuse(f"{subverb} {target}: the {held} is not there ({where}; a move "
+                          f"to the {target} comes first)")
 
     def _choose_subverb(self, snapshot, request, rules):
         names = [r.name for r in rules]
@@ -793,6 +827,8 @@ class PrimitivePlanner:
                   self._seated(snapshot, held, target))
 
         def holds(rule):
+            if rule.when in ("loaded", "empty"):
+                return (rule.when == "loaded") == bool(snapshot.held_load)
             return (rule.when == "" or (rule.when == "held_seated") == seated)
 
         if request.subverb:
@@ -801,6 +837,10 @@ class PrimitivePlanner:
                               f" is not allowed; allowed: {allowed(names)}")
             rule = rules[names.index(request.subverb)]
             if not holds(rule):
+                if rule.when in ("loaded", "empty"):
+                    state = (f"carries what it scooped from the {snapshot.held_load}"
+                             if snapshot.held_load else "empty")
+                    raise _Refuse(f"{request.subverb} {target}: the {held} {state}")
                 state = "on" if seated else "off"
                 raise _Refuse(f"{request.subverb} {target}: the {held} is {state} its seat")
             return rule.name
@@ -1119,5 +1159,28 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
                 poses[held] = X_C @ geo.frame_in_object(plan.post.target, "lid_seat") @ geo.X(
                     geo.Rz(geo.yaw_rad(np.linalg.inv(X_C) @ poses[held])))
             held, X_GO, width = "", None, GRIPPER_STROKE_M
+    load = snapshot.held_load if held == snapshot.held else ""
+    if plan.request.verb == "manipulate":
+        load = plan.request.target if plan.subverb == "scoop" else (
+            "" if plan.subverb == "drop" else load)
     return WorldSnapshot(q=np.asarray(q), object_poses_W=poses, held=held, X_GO=X_GO,
-                         gripper_width_m=width)
+                         gripper_width_m=width, held_load=load)
+
+
+def held_load(records, held: str) -> str:
+    """What the held spoon carries after the executor's ``records`` (PrimitiveRecord-like:
+    verb, target, subverb, held, outcome, post_condition_met): the container of its last
+    scoop done with its post-condition met, unless a drop was done since or the spoon was
+    let go and grasped again; '' when empty or nothing is held."""
+    if not held:
+        return ""
+    for r in reversed(tuple(records)):
+        if r.outcome != "done":
+            continue
+        if r.verb in ("reach", "set_down") or r.held != held:
+            return ""
+        if r.verb == "manipulate" and r.subverb == "drop":
+            return ""
+        if r.verb == "manipulate" and r.subverb == "scoop":
+            return r.target if r.post_condition_met else ""
+    return ""

@@ -56,6 +56,9 @@ class WorldSnapshot:
     X_GO: np.ndarray | None = None
     gripper_width_m: float = arm_models.GRIPPER_STROKE_M
     v: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    # What the held spoon carries: the container it scooped from ('' empty; see
+    # ``primitives.held_load``). The affordance table's 'loaded' / 'empty' conditions read it.
+    held_load: str = ""
     a: np.ndarray = field(default_factory=lambda: np.zeros(7))
 
 

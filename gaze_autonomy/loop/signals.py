@@ -98,16 +98,22 @@ def script_manipulations(primitives) -> tuple:
 def script_subverb(script: tuple, records, held: str, target: str) -> str:
     """The subverb the recipe has next for manipulating ``target`` with ``held``.
 
-    The k-th such manipulation in ``script`` (from :func:`script_manipulations`), where k is
-    how many the executor has done (``records`` with outcome 'done', any post-condition):
-    pitcher + spoon is stir, then scoop, then scoop in the powdered drink. '' when the script
-    has no (more) such manipulation: the executor's affordance table picks."""
+    The script's manipulations of ``target`` with ``held`` (from :func:`script_manipulations`)
+    are taken in order, each once the executor has done one with that subverb (``records``
+    with outcome 'done', any post-condition): pitcher + spoon is stir, then scoop, then scoop
+    in the powdered drink. A manipulation done that is not the next one (a stir fired again
+    while the recipe waits for a drop) does not count, so the recipe never runs ahead of
+    what was done. '' when the script has no (more) such manipulation: the executor's
+    affordance table picks."""
     if not held or not target:
         return ""
-    done = sum(1 for r in records if r.verb == "manipulate" and r.outcome == "done"
-               and r.held == held and r.target == target)
     planned = [s for h, t, s in script if h == held and t == target]
-    return planned[done] if done < len(planned) else ""
+    k = 0
+    for r in records:
+        if (k < len(planned) and r.verb == "manipulate" and r.outcome == "done"
+                and r.held == held and r.target == target and r.subverb == planned[k]):
+            k += 1
+    return planned[k] if k < len(planned) else ""
 
 
 def manipulate_target(pair: np.ndarray, names, n_slots: int = EXECUTOR_SLOTS) -> str:

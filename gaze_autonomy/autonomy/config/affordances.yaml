@@ -8,7 +8,8 @@
 # manipulate: the subverbs allowed for (held, target). Where several are allowed (the paper:
 #   pitcher + held spoon -> stir or scoop) a subverb hint picks one; without a hint the
 #   first whose `when` holds is taken (held_seated: the held lid is on the target now;
-#   held_unseated: it is not).
+#   held_unseated: it is not; loaded: the held spoon carries what it scooped and has not
+#   dropped it yet; empty: it does not).
 # A pair not listed here is refused with a reason and no motion.
 move:
   - {held: spoon, targets: [mug, pitcher, coffee_can], goal: spoon_into}
@@ -21,10 +22,10 @@ move:
 manipulate:
   - held: spoon
     targets: [mug, pitcher]
-    subverbs: [{name: stir}, {name: scoop}, {name: drop}]
+    subverbs: [{name: stir, when: empty}, {name: scoop, when: empty}, {name: drop, when: loaded}]
   - held: spoon
     targets: [coffee_can]
-    subverbs: [{name: scoop}]
+    subverbs: [{name: scoop, when: empty}]
   - held: pitcher
     targets: [mug]
     subverbs: [{name: pour}]
