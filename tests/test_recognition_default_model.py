@@ -1,6 +1,8 @@
 """The bundled recogniser (models/recogniser): it loads, matches the paper's features and all
 shipped activities, and is what predict uses without --model."""
 
+import json
+
 import numpy as np
 
 from gaze_autonomy.activity_objects import activity_names
@@ -12,9 +14,12 @@ from gaze_autonomy.recognition.training import load_run
 def test_the_bundled_model_is_the_paper_s_network_on_every_activity():
     trained = load_run(default_model_dir(), expect_features=FeatureConfig(),
                        expect_activities=activity_names())
-    assert trained.n_windows > 50_000
+    assert trained.n_windows > 150_000  # every labelled window (the paper's protocol)
+    assert trained.require_prior().shape == (16,)  # it can run calibrated
     assert trained.history["loss"][-1] < trained.history["loss"][0]
-    assert "--activities all --epochs 20" in (default_model_dir() / "card.json").read_text()
+    command = json.loads((default_model_dir() / "card.json").read_text())["command"]
+    assert "--activities all" in command and "--epochs 20" in command
+    assert "--stride" not in command  # every window
     assert (default_model_dir() / "README.md").is_file()
 
 
