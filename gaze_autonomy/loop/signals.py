@@ -10,8 +10,8 @@ functions, so a test can check every mapping on fixed inputs without a diagram.
 - The operator's ``intent`` → the same two, one-hot, from its go time on (the ``intent``
   trigger: the upper bound).
 - The recipe's subverb for a manipulation (the recogniser names a verb and an object, not
-  *how*: stir or scoop with a spoon in the pitcher): the k-th manipulation of the held object
-  on that target in the activity's script, k counted from the executor's records.
+  *how*: stir or scoop with a spoon in the pitcher): the next manipulation of the held object
+  on that target in the activity's script that the executor's records have not done yet.
 - The robot's grasp → the hand-object features: the gripper's object in the operator's
   dominant hand's slot, the other hand empty.
 - The executor's pending primitive → the operator's ``proposal`` [verb index, target column].
