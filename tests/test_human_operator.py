@@ -740,3 +740,28 @@ def test_a_wobble_is_neither_a_stop_nor_a_spray():
     t = _first_seen_done(spray, [(end, RotationMatrix.MakeYRotation(a).matrix())
                                  for a in nods] + [(end, R)] * 30, names)
     assert t is not None
+
+
+def test_a_pour_from_a_bottle_held_above_the_mug_is_seen():
+    """The executor pours the spray bottle upright above the mug, 3 cm clear of its rim: the
+    neck (its pour point) is 24 cm over the mug's top. From 18 cm (ARRIVED_ABOVE_TOP_M) the
+    operator saw neither the move arrive nor the pour, and waited its patience twice."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.hands import working_point_local
+
+    names = ("sponge", "mug", "spray_bottle")  # _first_seen_done's mug at (0.22, -0.2, 0.75)
+    pour = Primitive(verb="manipulate", target="mug", held="spray_bottle", subverb="pour")
+    move = Primitive(verb="move", target="mug", held="spray_bottle")
+    neck = working_point_local("pour", "spray_bottle")
+    base = np.array([0.22, -0.2, 0.75 + 0.0813 + 0.03]) - [neck[0], neck[1], 0.0]
+    start = base + [0.2, 0.1, 0.0]
+    carry = [(start + (base - start) * k / 60, np.eye(3)) for k in range(61)]
+    assert _first_seen_done(move, carry + [(base, np.eye(3))] * 20, names, pour) is not None
+
+    def tilted(a):  # about the neck, which stays put
+        R = RotationMatrix.MakeYRotation(a).matrix()
+        return base + neck - R @ neck, R
+
+    tilt = np.deg2rad(75.0) * np.concatenate(
+        [np.linspace(0, 1, 150), np.ones(48), np.linspace(1, 0, 150), np.zeros(30)])
+    assert _first_seen_done(pour, [tilted(a) for a in tilt], names) is not None

@@ -51,6 +51,10 @@ ON_TABLE_M = 0.015
 # horizontally) and at most this high above its top (m); beside a target: footprints + this.
 ARRIVED_RADIUS_M = 0.05
 ARRIVED_ABOVE_TOP_M = 0.18
+# ... and a pour point this high (m): the executor pours from a container held upright above
+# the mug, 3 cm clear of its rim, so a bottle's neck is 24 cm over the top (a person's pour
+# starts beside the mug, lower); from 18 cm the operator never saw it arrive, nor the pour.
+POUR_ABOVE_TOP_M = 0.30
 BESIDE_M = 0.08
 TABLE_HOVER_M = 0.08
 SEAT_RADIUS_M = 0.03
@@ -283,15 +287,18 @@ def working_point_W(view: WorldView, held: str, subverb: str) -> np.ndarray:
     return view.point(held, _working_local(held, subverb))
 
 
-def over_target(view: WorldView, point_W: np.ndarray, target: str, extra_m: float) -> bool:
+def over_target(view: WorldView, point_W: np.ndarray, target: str, extra_m: float,
+                above_m: float = ARRIVED_ABOVE_TOP_M) -> bool:
     """Whether a world point is over (or in) object ``target``: horizontally within its radius
-    plus ``extra_m`` of its axis, and no higher than ARRIVED_ABOVE_TOP_M above its top."""
+    plus ``extra_m`` of its axis, and no higher than ``above_m`` above its top."""
     p, q = view.pose(target)
     d = point_W - p
     top = float(p[2]) + float(_spec(target).extents_m[2])
-    return bool(
-        np.hypot(d[0], d[1]) < radius_m(target) + extra_m and point_W[2] < top + ARRIVED_ABOVE_TOP_M
-    )
+    return bool(np.hypot(d[0], d[1]) < radius_m(target) + extra_m and point_W[2] < top + above_m)
+
+
+def _above_m(subverb: str) -> float:
+    return POUR_ABOVE_TOP_M if subverb == "pour" else ARRIVED_ABOVE_TOP_M
 
 
 def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None) -> bool:
@@ -317,7 +324,7 @@ def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None
             top = float(view.pose(target)[0][2]) + float(_spec(target).extents_m[2])
             if point[2] > top + SPOON_ARRIVED_ABOVE_TOP_M:
                 return False
-        return over_target(view, point, target, extra)
+        return over_target(view, point, target, extra, _above_m(subverb))
     d = view.pose(held)[0] - view.pose(target)[0]
     return bool(np.hypot(d[0], d[1]) < footprint_m(target) + footprint_m(held) + BESIDE_M)
 
@@ -377,7 +384,7 @@ def _in_act_region(view: WorldView, prim: Primitive) -> bool:
         top = float(view.pose(target)[0][2]) + float(_spec(target).extents_m[2])
         if point[2] > top + SPOON_INSIDE_ABOVE_TOP_M:
             return False
-    return over_target(view, point, target, extra)
+    return over_target(view, point, target, extra, _above_m(subverb))
 
 
 def primitive_done(
