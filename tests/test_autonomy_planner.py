@@ -180,6 +180,24 @@ def test_subverbs_come_from_the_affordance_table_and_the_state(planner):
     assert_within_limits(planner, holding, opened)
 
 
+def test_a_recipe_hint_passes_over_what_the_world_already_shows(planner):
+    """The loop's hint is the recipe's remaining manipulations of the pair ("open,close"):
+    the recogniser had the lid carried to above its seat (a move) before any open was done,
+    so the recipe still began with "open", and the close at the end was refused for ever
+    ("the pitcher_lid is off its seat"). An entry already achieved is passed over; a blocked
+    one (a drop with an empty spoon) is refused, not replaced by the next."""
+    snapshot = planner.world.initial_snapshot()
+    holding = planned_outcome(planner.world, snapshot,
+                              planner.plan(snapshot, PrimitiveRequest("reach", "pitcher_lid")))
+    opened = planner.plan(holding, PrimitiveRequest("manipulate", "pitcher", "open,close"))
+    assert isinstance(opened, Plan) and opened.subverb == "open"  # seated: open it
+    off = planned_outcome(planner.world, holding, opened)
+    closing = planner.plan(off, PrimitiveRequest("manipulate", "pitcher", "open,close"))
+    assert isinstance(closing, Plan) and closing.subverb == "close"
+    alone = planner.plan(off, PrimitiveRequest("manipulate", "pitcher", "open"))
+    assert isinstance(alone, Refusal) and "off its seat" in alone.reason
+
+
 @pytest.mark.parametrize("verb, target, held, refused", [
     ("reach", "spoon", "", ""),
     ("reach", "spoon", "pitcher_lid", "already holds"),
@@ -283,3 +301,45 @@ def test_the_executors_scoop_in_the_coffee_can_is_seen_as_a_scoop(monkeypatch, d
     _, rim = geo.mouth("coffee_can")
     assert bowl_z[-1] < snapshot.object_poses_W["coffee_can"][2, 3] + rim  # ... still inside
     assert seen is not None, f"not seen: {progress}"
+
+
+def test_the_reach_sphere_holds_every_grasp_frame_pose():
+    from gaze_autonomy.autonomy import kinematics
+
+    chain = PlanningWorld(load_scenario("powdered_drink")).scene("").chain
+    centre, radius, _ = kinematics.reach_sphere(chain)
+    q = np.random.default_rng(0).uniform(-np.pi, np.pi, (5000, 7))
+    G = kinematics.grasp_poses(chain, q)[:, :3, 3]
+    d = np.linalg.norm(G - centre, axis=1)
+    assert d.max() <= radius + 1e-9
+    assert d.max() > radius - 0.03  # and it is a tight bound (Gen3: 0.90 m + the gripper)
+    centre, radius, p_G = kinematics.reach_sphere(chain, "wrist")
+    X_WG = kinematics.grasp_poses(chain, q)
+    wrist = X_WG[:, :3, :3] @ p_G + X_WG[:, :3, 3]
+    assert np.linalg.norm(wrist - centre, axis=1).max() <= radius + 1e-9
+    X_WF, _ = kinematics.link_poses(chain, q)
+    assert np.allclose(wrist, X_WF[:, 6, :3, 3], atol=1e-9)  # p_G is joint 7's origin
+
+
+def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it():
+    """The closed loop's cleaning sponge: the ray past the small lifted cap met the table's
+    far end (1.1 m from the arm's shoulder), every spot near it was out of reach, and 96 IK
+    failures took a minute before the refusal. The candidates are the free spots within
+    reach nearest the gaze point (``kinematics.reach_sphere``)."""
+    planner = PrimitivePlanner(PlanningWorld(load_scenario("cleaning_sponge")),
+                               load_affordances())
+    snapshot = planner.world.initial_snapshot()
+    for request in (PrimitiveRequest("reach", "spray_bottle_cap"),
+                    PrimitiveRequest("manipulate", "spray_bottle", "unscrew"),
+                    PrimitiveRequest("manipulate", "spray_bottle", "lift")):
+        plan = planner.plan(snapshot, request)
+        assert isinstance(plan, Plan), plan.reason
+        snapshot = planned_outcome(planner.world, snapshot, plan)
+    gaze = np.array([0.965, 0.013, planner.table_z])
+    c, r = planner._reach_disc(snapshot, "spray_bottle_cap")
+    assert np.linalg.norm(gaze[:2] - c) > r  # beyond reach for certain
+    result = planner.plan(snapshot, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+    assert isinstance(result, Plan), result.reason
+    spot = result.post.params["spot_W"]
+    assert np.linalg.norm(spot - c) <= r
+    assert np.linalg.norm(spot - gaze[:2]) < np.linalg.norm(gaze[:2] - c) - r + 0.15

@@ -99,6 +99,9 @@ def test_the_recipe_does_not_run_ahead_of_what_was_done():
     assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
     records.append(_done("manipulate", "mug", "spoon", "drop"))
     assert signals.script_subverb(script, records, "spoon", "mug") == "stir"
+    assert signals.script_subverbs(script, records[:3], "spoon", "mug") == ("drop", "drop",
+                                                                           "stir")
+    assert signals.script_subverbs(script, records, "", "mug") == ()
 
 
 def test_the_favoured_manipulation_target_and_the_proposal():

@@ -160,7 +160,8 @@ class PrimitiveExecutor(LeafSystem):
       - ``target_names`` (abstract tuple of S str): the object in each slot ('table' for the
         support surface, '' for an empty slot).
       - ``subverb`` (abstract str): a manipulate subverb hint ('' none: the affordance
-        table's first that fits).
+        table's first that fits), or several in order, comma-joined (the recipe's remaining
+        ones: ``PrimitivePlanner._choose_subverb``).
       - ``gaze_point`` (3): the gaze ray's hit on the table (world, m); NaN when none.
       - ``body_poses`` (abstract): the station plant's body poses.
       - ``arm_state`` (14), ``gripper_state`` (2), ``grasp_state`` (1): the station's.

@@ -88,3 +88,31 @@ def grasp_speeds_m_s(chain: ArmChain, q, v) -> np.ndarray:
     arm = p_WG[:, None, :] - X_WF[:, :, :3, 3]  # (N, 7, 3)
     velocity = np.einsum("ni,nik->nk", v, np.cross(a_W, arm))
     return np.linalg.norm(velocity, axis=1)
+
+
+def reach_sphere(chain: ArmChain, frame: str = "G") -> tuple[np.ndarray, float, np.ndarray]:
+    """(centre (3,), radius, p (3,)): a world sphere that a point of the last link never
+    leaves, whatever the joint angles; the point is the grasp frame's origin (``frame`` "G")
+    or joint 7's ("wrist"), and ``p`` is where that point is in the grasp frame G.
+
+    Joint 2's origin turns on a circle about joint 1's axis (radius r1, centre c on that
+    axis), and the point is at most L from it, L the sum of the constant distances between
+    consecutive joint origins from joint 2 on (and from joint 7's to G for "G"). So it stays
+    within L + r1 of c (the triangle inequality; joint limits only shrink it). A goal whose
+    point is farther is out of reach for certain, before any IK. The wrist's sphere bounds a
+    goal whose orientation is given too (joint 7's origin is fixed in G): a set-down's
+    upright gripper reaches ~25 cm less far than the arm stretched flat."""
+    X_WF, X_WC = link_poses(chain, np.zeros(7))
+    p = X_WF[0, :, :3, 3]
+    X_WG = X_WC[0, -1] @ chain.X_CG
+    links = np.linalg.norm(np.diff(p[1:], axis=0), axis=1).sum()
+    if frame == "G":
+        links += np.linalg.norm(X_WG[:3, 3] - p[-1])
+        p_G = np.zeros(3)
+    elif frame == "wrist":
+        p_G = (np.linalg.inv(X_WG) @ np.append(p[-1], 1.0))[:3]
+    else:
+        raise ValueError(f"frame '{frame}': 'G' or 'wrist'")
+    axis_1 = X_WF[0, 0, :3, :3] @ chain.axes[0]
+    centre = p[0] + ((p[1] - p[0]) @ axis_1) * axis_1
+    return centre, float(links + np.linalg.norm(p[1] - centre)), p_G

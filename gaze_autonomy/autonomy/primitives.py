@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from gaze_autonomy.autonomy import geometry as geo
+from gaze_autonomy.autonomy import kinematics
 from gaze_autonomy.autonomy.config import AffordanceTable, ExecutorConfig
 from gaze_autonomy.autonomy.ik import (
     DEFAULT_ANGLE_TOL_RAD,
@@ -243,6 +244,10 @@ class PrimitivePlanner:
         # Clearances IK measured at its solutions, by (scene, q, pairs ignored): a path
         # through them need not ask SceneGraph again (kept for one plan).
         self._clearances: dict = {}
+        # A sphere joint 7's origin never leaves, and where that origin is in the grasp frame
+        # (kinematics.reach_sphere): set-down spots beyond it are not tried.
+        self.reach_centre_W, self.reach_radius_m, self.p_G_wrist = kinematics.reach_sphere(
+            world.scene("").chain, "wrist")
 
     # --- public -------------------------------------------------------------------------------
     def plan(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
@@ -677,8 +682,8 @@ class PrimitivePlanner:
         yaw_now = geo.yaw_rad(X_WO_now)
         spots = self._free_spots(snapshot, held, gaze, yaw_now)
         if not spots:
-            raise _Refuse("set_down: no free spot on the table near the gaze point "
-                          f"{np.round(gaze, 3).tolist()}")
+            raise _Refuse("set_down: no free spot on the table within the arm's reach near "
+                          f"the gaze point {np.round(gaze, 3).tolist()}")
         # The goal poses first, quickly (damped least squares from each seed, no SNOPT): the
         # nearest spot whose goal is easy to reach and whose way there can be planned; only
         # when none is, the rest again with SNOPT.
@@ -720,19 +725,53 @@ class PrimitivePlanner:
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - margin
         return bool(np.all(np.abs(np.asarray(p_xy) - self.table_center) <= half))
 
+    def _wrist_in_object(self, snapshot):
+        """Joint 7's origin in the held object's frame (fixed while it is held)."""
+        X_OG = np.linalg.inv(snapshot.X_GO) if snapshot.X_GO is not None else np.eye(4)
+        return (X_OG @ np.append(self.p_G_wrist, 1.0))[:3]
+
+    def _reach_disc(self, snapshot, held):
+        """(centre xy, radius) of the table-top disc outside which the held object cannot be
+        set down upright for certain: where joint 7's origin (``_wrist_in_object``, turned
+        with the object) stays inside its reach sphere for some yaw. None if nowhere."""
+        v = self._wrist_in_object(snapshot)
+        dz = self.table_z + SET_DOWN_LIFT_M + v[2] - self.reach_centre_W[2]
+        if abs(dz) >= self.reach_radius_m:
+            return None
+        radius = np.sqrt(self.reach_radius_m**2 - dz**2) + np.hypot(v[0], v[1])
+        return self.reach_centre_W[:2], float(radius)
+
+    def _within_reach(self, snapshot, grid_xy, yaw):
+        """Per spot: whether joint 7's origin, with the object upright at the spot turned to
+        ``yaw``, is inside its reach sphere (a necessary condition for the IK)."""
+        v = geo.Rz(yaw) @ self._wrist_in_object(snapshot)
+        p = np.column_stack([grid_xy, np.full(len(grid_xy), self.table_z + SET_DOWN_LIFT_M)])
+        return np.linalg.norm(p + v - self.reach_centre_W, axis=1) <= self.reach_radius_m
+
     def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
-        """Free (spot (x, y), yaw) on the table nearest the gaze point, nearest first (each
-        spot with every quarter turn of the object that fits there).
+        """Free (spot (x, y), yaw) on the table within the arm's reach nearest the gaze point,
+        nearest first (each spot with every quarter turn of the object that fits there).
 
         Footprints are the objects' convex hulls seen from above; a spot is free when the
         held object's footprint there lies on the table (with a margin) and keeps
-        ``SPOT_MARGIN_M`` from every other standing object's footprint.
+        ``SPOT_MARGIN_M`` from every other standing object's footprint. Spots the arm cannot
+        reach for certain (outside ``_reach_disc``) are not candidates: a gaze point beyond
+        reach (the ray past a small held cap met the far end of the table) gives the nearest
+        spots that can be reached, not 96 IK failures.
         """
+        disc = self._reach_disc(snapshot, held)
+        if disc is None:
+            return []
+        c_reach, r_reach = disc
         hull = geo.hull_2d(geo.hull_vertices(held)[:, :2])
         others = [geo.hull_2d((geo.hull_vertices(n) @ X[:3, :3].T + X[:3, 3])[:, :2])
                   for n, X in snapshot.object_poses_W.items() if n != held]
+        # The grid is laid around the point within reach nearest the gaze point.
+        d_gaze = np.asarray(gaze_xy, dtype=float) - c_reach
+        centre = c_reach + d_gaze * min(1.0, r_reach / max(np.linalg.norm(d_gaze), 1e-9))
         offsets = np.arange(-0.25, 0.2501, 0.02)
-        grid = np.array([(gaze_xy[0] + dx, gaze_xy[1] + dy) for dx in offsets for dy in offsets])
+        grid = np.array([(centre[0] + dx, centre[1] + dy) for dx in offsets for dy in offsets])
+        grid = grid[np.linalg.norm(grid - c_reach, axis=1) <= r_reach]
         grid = grid[np.argsort(np.linalg.norm(grid - gaze_xy, axis=1), kind="stable")]
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - TABLE_EDGE_MARGIN_M
         yaws = yaw_now + np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
@@ -742,7 +781,8 @@ class PrimitivePlanner:
         for j, yaw in enumerate(yaws):
             F = hull @ geo.Rz(yaw)[:2, :2].T
             corners = np.abs(grid[:, None] + F[None] - self.table_center)  # (G, H, 2)
-            fits[:, j] = np.all(corners <= half, axis=(1, 2))
+            fits[:, j] = np.all(corners <= half, axis=(1, 2)) & self._within_reach(
+                snapshot, grid, yaw)
             r_F = np.max(np.linalg.norm(F, axis=1))
             for o in others:
                 # Only grid points whose bounding circles come within the margin are measured.
@@ -831,19 +871,29 @@ class PrimitivePlanner:
                 return (rule.when == "loaded") == bool(snapshot.held_load)
             return (rule.when == "" or (rule.when == "held_seated") == seated)
 
-        if request.subverb:
-            if request.subverb not in names:
-                raise _Refuse(f"manipulate {target} holding {held}: subverb '{request.subverb}'"
+        # A hint is one subverb, or the recipe's remaining ones for this pair in order
+        # ("open,close"): an entry whose effect the world already shows (a lid to open that is
+        # off its seat, one to close that is on it) is passed over; the first that is not is
+        # the one, and it is refused if the state does not allow it (a drop with an empty
+        # spoon waits for a scoop; the stir after it is not done instead).
+        hints = [h for h in request.subverb.split(",") if h]
+        for k, hint in enumerate(hints):
+            if hint not in names:
+                raise _Refuse(f"manipulate {target} holding {held}: subverb '{hint}'"
                               f" is not allowed; allowed: {allowed(names)}")
-            rule = rules[names.index(request.subverb)]
-            if not holds(rule):
-                if rule.when in ("loaded", "empty"):
-                    state = (f"carries what it scooped from the {snapshot.held_load}"
-                             if snapshot.held_load else "empty")
-                    raise _Refuse(f"{request.subverb} {target}: the {held} {state}")
-                state = "on" if seated else "off"
-                raise _Refuse(f"{request.subverb} {target}: the {held} is {state} its seat")
-            return rule.name
+            rule = rules[names.index(hint)]
+            if holds(rule):
+                return rule.name
+            achieved = ((hint in ("open", "unscrew", "lift") and not seated)
+                        or (hint in ("close", "screw", "insert") and seated))
+            if achieved and k + 1 < len(hints):
+                continue
+            if rule.when in ("loaded", "empty"):
+                state = (f"carries what it scooped from the {snapshot.held_load}"
+                         if snapshot.held_load else "empty")
+                raise _Refuse(f"{hint} {target}: the {held} {state}")
+            state = "on" if seated else "off"
+            raise _Refuse(f"{hint} {target}: the {held} is {state} its seat")
         for rule in rules:
             if holds(rule):
                 return rule.name

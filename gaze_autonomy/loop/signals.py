@@ -105,15 +105,22 @@ def script_subverb(script: tuple, records, held: str, target: str) -> str:
     while the recipe waits for a drop) does not count, so the recipe never runs ahead of
     what was done. '' when the script has no (more) such manipulation: the executor's
     affordance table picks."""
+    remaining = script_subverbs(script, records, held, target)
+    return remaining[0] if remaining else ""
+
+
+def script_subverbs(script: tuple, records, held: str, target: str) -> tuple:
+    """The recipe's manipulations of ``target`` with ``held`` not done yet, in order (the
+    walk of :func:`script_subverb`); () when none or nothing is held."""
     if not held or not target:
-        return ""
+        return ()
     planned = [s for h, t, s in script if h == held and t == target]
     k = 0
     for r in records:
         if (k < len(planned) and r.verb == "manipulate" and r.outcome == "done"
                 and r.held == held and r.target == target and r.subverb == planned[k]):
             k += 1
-    return planned[k] if k < len(planned) else ""
+    return tuple(planned[k:])
 
 
 def manipulate_target(pair: np.ndarray, names, n_slots: int = EXECUTOR_SLOTS) -> str:

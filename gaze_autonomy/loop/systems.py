@@ -100,7 +100,10 @@ class RecipeSubverb(LeafSystem):
         grasp_state (1): the station's held object index (-1 none).
         records (abstract tuple of PrimitiveRecord): the executor's.
     Output ports:
-        subverb (abstract str): :func:`signals.script_subverb` for (held, favoured target).
+        subverb (abstract str): the recipe's manipulations of (held, favoured target) not
+            done yet, comma-joined in order (:func:`signals.script_subverbs`): the executor
+            takes the first, passing over one whose effect the world already shows (a lid
+            to open that a move has already taken off its seat).
 
     ``script``: :func:`signals.script_manipulations` of the activity's dominant primitives;
     ``object_names``: the station's. No state (the executor's records are its memory).
@@ -122,8 +125,8 @@ class RecipeSubverb(LeafSystem):
         held_index = int(round(float(self._grasp.Eval(context)[0])))
         held = self._names[held_index] if 0 <= held_index < len(self._names) else ""
         target = signals.manipulate_target(self._pair.Eval(context), self._targets.Eval(context))
-        output.set_value(signals.script_subverb(self._script, self._records.Eval(context),
-                                                held, target))
+        output.set_value(",".join(signals.script_subverbs(
+            self._script, self._records.Eval(context), held, target)))
 
 
 class GripperHandObjects(LeafSystem):
