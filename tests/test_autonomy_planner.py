@@ -7,6 +7,7 @@ import pytest
 from gaze_autonomy.autonomy import geometry as geo
 from gaze_autonomy.autonomy.config import load_affordances
 from gaze_autonomy.autonomy.primitives import (
+    NO_SUBVERB_LEFT,
     Plan,
     PrimitivePlanner,
     PrimitiveRequest,
@@ -121,7 +122,9 @@ def test_a_spoon_drops_only_what_it_scooped(planner):
     assert held_load(records + [record("manipulate", "drop", outcome="aborted")],
                      "spoon") == "pitcher"
     assert held_load(records + [record("manipulate", "drop")], "spoon") == ""
-    assert held_load(records + [record("set_down"), record("reach", held="")], "spoon") == ""
+    # Set down and grasped again, it keeps it (the simulation moves no contents).
+    assert held_load(records + [record("set_down"), record("reach", held="")],
+                     "spoon") == "pitcher"
     assert held_load(records[:-1] + [record("manipulate", "scoop", met=False)], "spoon") == ""
     assert held_load(records, "") == ""
 
@@ -196,6 +199,9 @@ def test_a_recipe_hint_passes_over_what_the_world_already_shows(planner):
     assert isinstance(closing, Plan) and closing.subverb == "close"
     alone = planner.plan(off, PrimitiveRequest("manipulate", "pitcher", "open"))
     assert isinstance(alone, Refusal) and "off its seat" in alone.reason
+    # The recipe has none of the pair left: refused (a fifth stir after the recipe's).
+    spent = planner.plan(off, PrimitiveRequest("manipulate", "pitcher", NO_SUBVERB_LEFT))
+    assert isinstance(spent, Refusal) and "no manipulation of it left" in spent.reason
 
 
 @pytest.mark.parametrize("verb, target, held, refused", [

@@ -172,3 +172,32 @@ def test_the_table_gaze_point_is_a_fixation_on_the_table_not_a_saccade_across_it
     np.testing.assert_allclose(look(1, [0.3, 0.2, 0.8], 0.5), spot)  # held while on the object
     assert np.isnan(look(1, [0.3, 0.2, 0.8], 1.0)).all()  # ... for hold_s
     assert np.isnan(look(table, [np.nan] * 3, 0.2)).all()  # no hit point: nothing
+
+
+def test_the_recipe_subverb_system_gives_the_remaining_ones_or_none():
+    from pydrake.common.value import AbstractValue
+
+    from gaze_autonomy.autonomy.primitives import NO_SUBVERB_LEFT
+    from gaze_autonomy.loop.systems import RecipeSubverb
+
+    script = signals.script_manipulations(load_activity("powdered_drink").primitives("dominant"))
+    system = RecipeSubverb(script, STATION)
+    context = system.CreateDefaultContext()
+    p = np.zeros((len(VERBS), 4))
+    p[VERBS.index("manipulate"), 0] = 0.9  # the pitcher, in slot 0
+    system.GetInputPort("pair_probabilities").FixValue(context, p.ravel())
+    system.GetInputPort("target_names").FixValue(
+        context, AbstractValue.Make(("pitcher", "mug", "", "table")))
+
+    def subverb(held, records):
+        system.GetInputPort("grasp_state").FixValue(
+            context, [STATION.index(held) if held else -1])
+        system.GetInputPort("records").FixValue(context, AbstractValue.Make(tuple(records)))
+        return system.GetOutputPort("subverb").Eval(context)
+
+    assert subverb("spoon", []) == "stir,scoop,scoop"
+    done = [_done("manipulate", "pitcher", "spoon", s) for s in ("stir", "scoop", "scoop")]
+    assert subverb("spoon", done[:1]) == "scoop,scoop"
+    assert subverb("spoon", done) == NO_SUBVERB_LEFT  # a fourth is refused
+    assert subverb("pitcher_lid", []) == "open,close"
+    assert subverb("", []) == ""

@@ -120,6 +120,8 @@ POUR_HOLD_S = 0.8
 POUR_ABOVE_RIM_M = 0.03
 SPRAY_DISTANCES_M = (0.25, 0.20, 0.15)
 SPRAY_HOLD_S = 1.0
+# The subverb hint that says the recipe has no manipulation of the pair left (refused).
+NO_SUBVERB_LEFT = "none"
 # How far outside its working place a held object may be for a manipulation to start (m):
 # _check_at_target.
 AT_TARGET_TOL_M = 0.02
@@ -876,6 +878,9 @@ class PrimitivePlanner:
         # off its seat, one to close that is on it) is passed over; the first that is not is
         # the one, and it is refused if the state does not allow it (a drop with an empty
         # spoon waits for a scoop; the stir after it is not done instead).
+        if request.subverb == NO_SUBVERB_LEFT:
+            raise _Refuse(f"manipulate {target} holding {held}: the recipe has no manipulation "
+                          "of it left")
         hints = [h for h in request.subverb.split(",") if h]
         for k, hint in enumerate(hints):
             if hint not in names:
@@ -1220,17 +1225,17 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
 def held_load(records, held: str) -> str:
     """What the held spoon carries after the executor's ``records`` (PrimitiveRecord-like:
     verb, target, subverb, held, outcome, post_condition_met): the container of its last
-    scoop done with its post-condition met, unless a drop was done since or the spoon was
-    let go and grasped again; '' when empty or nothing is held."""
+    scoop done with its post-condition met, unless a drop with it was done since; '' when
+    empty or nothing is held. The simulation moves no contents: a spoon set down and grasped
+    again keeps what it scooped (as the operator, whose recipe has no second scoop after a
+    spill, takes it to)."""
     if not held:
         return ""
     for r in reversed(tuple(records)):
-        if r.outcome != "done":
+        if r.outcome != "done" or r.verb != "manipulate" or r.held != held:
             continue
-        if r.verb in ("reach", "set_down") or r.held != held:
+        if r.subverb == "drop":
             return ""
-        if r.verb == "manipulate" and r.subverb == "drop":
-            return ""
-        if r.verb == "manipulate" and r.subverb == "scoop":
+        if r.subverb == "scoop":
             return r.target if r.post_condition_met else ""
     return ""

@@ -8,6 +8,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from gaze_autonomy.autonomy.primitives import NO_SUBVERB_LEFT
 from gaze_autonomy.loop import signals
 from gaze_autonomy.recording.types import VERBS
 
@@ -103,7 +104,9 @@ class RecipeSubverb(LeafSystem):
         subverb (abstract str): the recipe's manipulations of (held, favoured target) not
             done yet, comma-joined in order (:func:`signals.script_subverbs`): the executor
             takes the first, passing over one whose effect the world already shows (a lid
-            to open that a move has already taken off its seat).
+            to open that a move has already taken off its seat); ``NO_SUBVERB_LEFT``
+            ('none') when the recipe has no manipulation of the pair left (none done yet
+            that it lacks, or the pair is not in it): the executor refuses it.
 
     ``script``: :func:`signals.script_manipulations` of the activity's dominant primitives;
     ``object_names``: the station's. No state (the executor's records are its memory).
@@ -125,8 +128,12 @@ class RecipeSubverb(LeafSystem):
         held_index = int(round(float(self._grasp.Eval(context)[0])))
         held = self._names[held_index] if 0 <= held_index < len(self._names) else ""
         target = signals.manipulate_target(self._pair.Eval(context), self._targets.Eval(context))
-        output.set_value(",".join(signals.script_subverbs(
-            self._script, self._records.Eval(context), held, target)))
+        if not held or not target:
+            output.set_value("")
+            return
+        remaining = signals.script_subverbs(self._script, self._records.Eval(context), held,
+                                            target)
+        output.set_value(",".join(remaining) if remaining else NO_SUBVERB_LEFT)
 
 
 class GripperHandObjects(LeafSystem):
