@@ -745,10 +745,12 @@ class PrimitivePlanner:
 
     def _within_reach(self, snapshot, grid_xy, yaw):
         """Per spot: whether joint 7's origin, with the object upright at the spot turned to
-        ``yaw``, is inside its reach sphere (a necessary condition for the IK)."""
+        ``yaw``, can be inside its reach sphere (a necessary condition for the IK): the goal's
+        tolerances (1 mm, SET_DOWN_TILT_RAD) let it be |v| · SET_DOWN_TILT_RAD + 1 mm away."""
         v = geo.Rz(yaw) @ self._wrist_in_object(snapshot)
         p = np.column_stack([grid_xy, np.full(len(grid_xy), self.table_z + SET_DOWN_LIFT_M)])
-        return np.linalg.norm(p + v - self.reach_centre_W, axis=1) <= self.reach_radius_m
+        slack = np.linalg.norm(v) * SET_DOWN_TILT_RAD + 0.001
+        return np.linalg.norm(p + v - self.reach_centre_W, axis=1) <= self.reach_radius_m + slack
 
     def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
         """Free (spot (x, y), yaw) on the table within the arm's reach nearest the gaze point,
