@@ -195,9 +195,17 @@ def test_the_recipe_subverb_system_gives_the_remaining_ones_or_none():
         system.GetInputPort("records").FixValue(context, AbstractValue.Make(tuple(records)))
         return system.GetOutputPort("subverb").Eval(context)
 
-    assert subverb("spoon", []) == "stir,scoop,scoop"
+    from gaze_autonomy.autonomy.primitives import subverb_hint_for
+
+    hint = subverb("spoon", [])
+    assert hint == "pitcher=stir,scoop,scoop;pitcher_lid=none;mug=drop,drop"
     done = [_done("manipulate", "pitcher", "spoon", s) for s in ("stir", "scoop", "scoop")]
-    assert subverb("spoon", done[:1]) == "scoop,scoop"
-    assert subverb("spoon", done) == NO_SUBVERB_LEFT  # a fourth is refused
-    assert subverb("pitcher_lid", []) == "open,close"
+    assert subverb_hint_for(subverb("spoon", done[:1]), "pitcher") == "scoop,scoop"
+    assert subverb_hint_for(subverb("spoon", done), "pitcher") == NO_SUBVERB_LEFT
+    # Each target its own: the recogniser favouring the mug when the pitcher is planned (a
+    # scoop "in the mug") no longer mixes them up.
+    assert subverb_hint_for(subverb("spoon", done), "mug") == "drop,drop"
+    assert subverb_hint_for(subverb("pitcher_lid", []), "pitcher") == "open,close"
+    assert subverb_hint_for(hint, "table") == ""
+    assert subverb_hint_for("stir", "mug") == "stir"  # a plain hint is for any target
     assert subverb("", []) == ""

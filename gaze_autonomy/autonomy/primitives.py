@@ -880,10 +880,11 @@ class PrimitivePlanner:
         # off its seat, one to close that is on it) is passed over; the first that is not is
         # the one, and it is refused if the state does not allow it (a drop with an empty
         # spoon waits for a scoop; the stir after it is not done instead).
-        if request.subverb == NO_SUBVERB_LEFT:
+        hint = subverb_hint_for(request.subverb, target)
+        if hint == NO_SUBVERB_LEFT:
             raise _Refuse(f"manipulate {target} holding {held}: the recipe has no manipulation "
                           "of it left")
-        hints = [h for h in request.subverb.split(",") if h]
+        hints = [h for h in hint.split(",") if h]
         for k, hint in enumerate(hints):
             if hint not in names:
                 raise _Refuse(f"manipulate {target} holding {held}: subverb '{hint}'"
@@ -1222,6 +1223,21 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
             "" if plan.subverb == "drop" else load)
     return WorldSnapshot(q=np.asarray(q), object_poses_W=poses, held=held, X_GO=X_GO,
                          gripper_width_m=width, held_load=load)
+
+
+def subverb_hint_for(hint: str, target: str) -> str:
+    """The part of a subverb hint that is for ``target``: a hint is one subverb, a list in
+    order ("drop,stir"), or one list per target ("mug=drop,stir;coffee_can=scoop", the
+    loop's recipe for every target at once: the executor plans the pair that dwelt, which
+    need not be the one the recogniser favours when it is planned). A target not named in a
+    per-target hint has none ('')."""
+    if "=" not in hint:
+        return hint
+    for entry in hint.split(";"):
+        name, _, subverbs = entry.partition("=")
+        if name == target:
+            return subverbs
+    return ""
 
 
 def held_load(records, held: str) -> str:

@@ -94,19 +94,23 @@ class IntentTrigger(LeafSystem):
 
 
 class RecipeSubverb(LeafSystem):
-    """The recipe's subverb for the manipulation the pair probabilities favour.
+    """The recipe's subverbs for manipulating each object with the held one.
 
     Input ports:
-        pair_probabilities (4·S), target_names (abstract): what drives the executor.
+        pair_probabilities (4·S), target_names (abstract): what drives the executor (not
+            read since the hint names every target: the pair the executor plans is the one
+            that dwelt, not the one favoured when it is planned; the ports stay wired, as
+            in ``diagrams/``).
         grasp_state (1): the station's held object index (-1 none).
         records (abstract tuple of PrimitiveRecord): the executor's.
     Output ports:
-        subverb (abstract str): the recipe's manipulations of (held, favoured target) not
-            done yet, comma-joined in order (:func:`signals.script_subverbs`): the executor
-            takes the first, passing over one whose effect the world already shows (a lid
-            to open that a move has already taken off its seat); ``NO_SUBVERB_LEFT``
-            ('none') when the recipe has no manipulation of the pair left (none done yet
-            that it lacks, or the pair is not in it): the executor refuses it.
+        subverb (abstract str): for every other object T of the station, "T=a,b": the
+            recipe's manipulations of T with the held object not done yet, in order
+            (:func:`signals.script_subverbs`), or ``NO_SUBVERB_LEFT`` ('none': none left, or
+            the pair is not in the recipe; the executor refuses it); ';'-joined. The executor
+            reads its planned target's (``primitives.subverb_hint_for``) and takes the first,
+            passing over one whose effect the world already shows (a lid to open that a move
+            has already taken off its seat). '' when nothing is held.
 
     ``script``: :func:`signals.script_manipulations` of the activity's dominant primitives;
     ``object_names``: the station's. No state (the executor's records are its memory).
@@ -127,13 +131,16 @@ class RecipeSubverb(LeafSystem):
     def _calc_subverb(self, context, output):
         held_index = int(round(float(self._grasp.Eval(context)[0])))
         held = self._names[held_index] if 0 <= held_index < len(self._names) else ""
-        target = signals.manipulate_target(self._pair.Eval(context), self._targets.Eval(context))
-        if not held or not target:
+        if not held:
             output.set_value("")
             return
-        remaining = signals.script_subverbs(self._script, self._records.Eval(context), held,
-                                            target)
-        output.set_value(",".join(remaining) if remaining else NO_SUBVERB_LEFT)
+        records = self._records.Eval(context)
+        hints = []
+        for target in self._names:
+            if target != held:
+                remaining = signals.script_subverbs(self._script, records, held, target)
+                hints.append(f"{target}={','.join(remaining) or NO_SUBVERB_LEFT}")
+        output.set_value(";".join(hints))
 
 
 class GripperHandObjects(LeafSystem):
