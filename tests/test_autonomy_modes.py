@@ -198,3 +198,15 @@ def test_allowable_only_conditions_on_what_the_world_allows():
     # Nothing allowed at all: nothing fires (no division by zero).
     nothing = [(k * DT, p, {"disallowed": frozenset(p)}) for k in range(20)]
     assert set(modes(run(nothing, config))) == {Mode.IDLE}
+
+
+def test_a_pair_that_cannot_be_planned_yet_waits_armed():
+    """The intent trigger's set-down came 0.7 s after the pour, before the eyes met the table:
+    refused ("no gaze point") and spent, it was lost. Waiting, it stays armed and is planned
+    once it can be."""
+    set_down = ("set_down", "table")
+    waiting = run(steady(set_down, 1.0, 0.0, 0.6, waiting=frozenset({set_down})))
+    assert Mode.PLANNING not in modes(waiting) and waiting[-1].mode == Mode.ARMED
+    assert set_down not in waiting[-1].spent
+    then = run(steady(set_down, 1.0, 0.6, 0.65), state=waiting[-1])
+    assert then[0].mode == Mode.PLANNING and then[0].active == set_down

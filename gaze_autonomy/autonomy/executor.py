@@ -246,6 +246,17 @@ class PrimitiveExecutor(LeafSystem):
         return pair_probabilities_by_name(self._probabilities.Eval(context),
                                           self._targets.Eval(context))
 
+    def _waiting(self, context, modes, held: str) -> frozenset:
+        """The armed pair if it cannot be planned yet: a set-down of the held object while the
+        gaze point on the table is NaN (the eyes have not reached the table yet; refused, the
+        pair would be spent and the set-down lost until its probability fell and rose
+        again). With nothing held it is refused at once."""
+        if (modes.mode == Mode.ARMED and modes.candidate is not None and held
+                and modes.candidate == ("set_down", TABLE)
+                and not np.all(np.isfinite(np.asarray(self._gaze.Eval(context), dtype=float)))):
+            return frozenset({modes.candidate})
+        return frozenset()
+
     def _disallowed(self, probabilities: dict, held: str) -> frozenset:
         """The pairs the gripper's content and the affordance table rule out now."""
         if not self._config.allowable_only:
@@ -316,6 +327,7 @@ class PrimitiveExecutor(LeafSystem):
             stop=bool(buttons[2] or safety_stop), plan_ok=plan_ok, plan_reason=plan_reason,
             execution=execution, execution_reason=execution_reason, retargetable=retargetable,
             disallowed=self._disallowed(probabilities, held),
+            waiting=self._waiting(context, modes, held),
         ), self._config)
         state = replace(state, modes=new_modes)
 

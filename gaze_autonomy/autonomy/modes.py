@@ -19,6 +19,9 @@ With ``allowable_only`` the pairs the world rules out (``ModeInputs.disallowed``
 gripper holds and the affordance table say cannot be done now) count as 0 and the rest are
 renormalised the same way, before anything else: the trigger sees P(pair | allowable).
 
+An armed pair the executor cannot plan yet (``ModeInputs.waiting``: a set-down before any
+gaze point on the table) stays armed until it can, instead of being refused and spent.
+
 NaN probabilities count as 0 (no pair is above threshold), so bad input gives no motion.
 """
 
@@ -77,6 +80,9 @@ class ModeInputs:
     retargetable: bool = False
     # Pairs the world rules out now (used with ``allowable_only``).
     disallowed: frozenset = frozenset()
+    # Armed pairs that cannot be planned yet and wait (a set-down before the gaze has met the
+    # table): they stay armed instead of being refused and spent.
+    waiting: frozenset = frozenset()
 
 
 def _clean(probabilities: dict) -> dict:
@@ -167,6 +173,8 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         if tracked.candidate != state.candidate:
             return replace(tracked, mode=Mode.IDLE)
         if config.confirm_required and not inputs.confirm:
+            return tracked
+        if state.candidate in inputs.waiting:
             return tracked
         return replace(tracked, mode=Mode.PLANNING, active=state.candidate, candidate=None,
                        spent=tracked.spent | {state.candidate})
