@@ -297,8 +297,16 @@ def over_target(view: WorldView, point_W: np.ndarray, target: str, extra_m: floa
     return bool(np.hypot(d[0], d[1]) < radius_m(target) + extra_m and point_W[2] < top + above_m)
 
 
-def _above_m(subverb: str) -> float:
-    return POUR_ABOVE_TOP_M if subverb == "pour" else ARRIVED_ABOVE_TOP_M
+def _above_m(subverb: str, arriving: bool) -> float:
+    """How high over the target's top the working point of ``subverb`` may be: for the move
+    that ends where it starts (``arriving``), or while the act goes on."""
+    if subverb == "pour":
+        return POUR_ABOVE_TOP_M
+    if arriving and subverb in ("stir", "scoop", "drop"):
+        return SPOON_ARRIVED_ABOVE_TOP_M
+    if not arriving and subverb in ("stir", "scoop"):
+        return SPOON_INSIDE_ABOVE_TOP_M
+    return ARRIVED_ABOVE_TOP_M
 
 
 def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None) -> bool:
@@ -319,12 +327,8 @@ def arrived(view: WorldView, held: str, target: str, next_prim: Primitive | None
         return bool(np.hypot(d[0], d[1]) < SPRAY_RANGE_M and low and aimed_at(view, held, target))
     if subverb:
         extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
-        point = working_point_W(view, held, subverb)
-        if subverb in ("stir", "scoop", "drop"):
-            top = float(view.pose(target)[0][2]) + float(_spec(target).extents_m[2])
-            if point[2] > top + SPOON_ARRIVED_ABOVE_TOP_M:
-                return False
-        return over_target(view, point, target, extra, _above_m(subverb))
+        return over_target(view, working_point_W(view, held, subverb), target, extra,
+                           _above_m(subverb, arriving=True))
     d = view.pose(held)[0] - view.pose(target)[0]
     return bool(np.hypot(d[0], d[1]) < footprint_m(target) + footprint_m(held) + BESIDE_M)
 
@@ -379,12 +383,8 @@ def _in_act_region(view: WorldView, prim: Primitive) -> bool:
         horizontal, vertical = seat_offset_m(view, held, target)
         return horizontal < SEAT_RADIUS_M + 0.05 and vertical < 0.2
     extra = ARRIVED_RADIUS_M + (0.04 if subverb == "pour" else 0.0)
-    point = working_point_W(view, held, subverb)
-    if subverb in ("stir", "scoop"):
-        top = float(view.pose(target)[0][2]) + float(_spec(target).extents_m[2])
-        if point[2] > top + SPOON_INSIDE_ABOVE_TOP_M:
-            return False
-    return over_target(view, point, target, extra, _above_m(subverb))
+    return over_target(view, working_point_W(view, held, subverb), target, extra,
+                       _above_m(subverb, arriving=False))
 
 
 def primitive_done(
