@@ -104,12 +104,7 @@ def test_the_recipe_does_not_run_ahead_of_what_was_done():
     assert signals.script_subverbs(script, records, "", "mug") == ()
 
 
-def test_the_favoured_manipulation_target_and_the_proposal():
-    p = np.zeros((4, 4))
-    p[VERBS.index("manipulate"), 2] = 0.4
-    p[VERBS.index("reach"), 0] = 0.9
-    assert signals.manipulate_target(p.ravel(), ("spoon", "pitcher", "mug", "table")) == "mug"
-    assert signals.manipulate_target(np.zeros(16), ("spoon", "", "", "table")) == ""
+def test_the_proposal_from_the_executors_current_primitive():
     assert signals.proposal_from_primitive("manipulate pitcher (stir)", STATION).tolist() == [
         VERBS.index("manipulate"), 0]
     assert signals.proposal_from_primitive("set_down table", STATION).tolist() == [2, 4]
@@ -183,11 +178,6 @@ def test_the_recipe_subverb_system_gives_the_remaining_ones_or_none():
     script = signals.script_manipulations(load_activity("powdered_drink").primitives("dominant"))
     system = RecipeSubverb(script, STATION)
     context = system.CreateDefaultContext()
-    p = np.zeros((len(VERBS), 4))
-    p[VERBS.index("manipulate"), 0] = 0.9  # the pitcher, in slot 0
-    system.GetInputPort("pair_probabilities").FixValue(context, p.ravel())
-    system.GetInputPort("target_names").FixValue(
-        context, AbstractValue.Make(("pitcher", "mug", "", "table")))
 
     def subverb(held, records):
         system.GetInputPort("grasp_state").FixValue(

@@ -265,8 +265,6 @@ def _add_executor(builder, parts: LoopParts, config, safety_config) -> None:
     if ports.subverb is None:
         recipe = builder.AddNamedSystem("recipe_subverb", RecipeSubverb(
             signals.script_manipulations(op.setup.primitives), handles.object_names))
-        builder.Connect(ports.pair_probabilities, recipe.GetInputPort("pair_probabilities"))
-        builder.Connect(ports.target_names, recipe.GetInputPort("target_names"))
         builder.Connect(station.GetOutputPort("grasp.state"), recipe.GetInputPort("grasp_state"))
         builder.Connect(executor.GetOutputPort("records"), recipe.GetInputPort("records"))
         builder.Connect(recipe.GetOutputPort("subverb"), executor.GetInputPort("subverb"))

@@ -123,17 +123,6 @@ def script_subverbs(script: tuple, records, held: str, target: str) -> tuple:
     return tuple(planned[k:])
 
 
-def manipulate_target(pair: np.ndarray, names, n_slots: int = EXECUTOR_SLOTS) -> str:
-    """The object the executor's pair probabilities most favour for a manipulation ('' none)."""
-    p = np.nan_to_num(np.asarray(pair, dtype=float).reshape(len(VERBS), n_slots), nan=0.0)
-    row = p[VERBS.index("manipulate")]
-    candidates = [k for k in range(n_slots) if names[k]]
-    if not candidates:
-        return ""
-    best = max(candidates, key=lambda k: row[k])
-    return names[best] if row[best] > 0 else ""
-
-
 def hand_objects_from_grasp(held_index: int, station_names, activity_objects,
                             dominant_hand: str) -> np.ndarray:
     """(left, right) hand objects as positions in ``activity_objects`` (-1 empty): the

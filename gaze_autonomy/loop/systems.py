@@ -97,10 +97,6 @@ class RecipeSubverb(LeafSystem):
     """The recipe's subverbs for manipulating each object with the held one.
 
     Input ports:
-        pair_probabilities (4·S), target_names (abstract): what drives the executor (not
-            read since the hint names every target: the pair the executor plans is the one
-            that dwelt, not the one favoured when it is planned; the ports stay wired, as
-            in ``diagrams/``).
         grasp_state (1): the station's held object index (-1 none).
         records (abstract tuple of PrimitiveRecord): the executor's.
     Output ports:
@@ -110,7 +106,9 @@ class RecipeSubverb(LeafSystem):
             the pair is not in the recipe; the executor refuses it); ';'-joined. The executor
             reads its planned target's (``primitives.subverb_hint_for``) and takes the first,
             passing over one whose effect the world already shows (a lid to open that a move
-            has already taken off its seat). '' when nothing is held.
+            has already taken off its seat). '' when nothing is held. Every target, not
+            the one the recogniser favours: the pair the executor plans is the one that
+            dwelt, which need not be the favoured one when it is planned.
 
     ``script``: :func:`signals.script_manipulations` of the activity's dominant primitives;
     ``object_names``: the station's. No state (the executor's records are its memory).
@@ -120,9 +118,6 @@ class RecipeSubverb(LeafSystem):
         super().__init__()
         self._script = tuple(script)
         self._names = tuple(object_names)
-        self._pair = self.DeclareVectorInputPort("pair_probabilities", len(VERBS) * SLOTS)
-        self._targets = self.DeclareAbstractInputPort(
-            "target_names", AbstractValue.Make(("",) * SLOTS))
         self._grasp = self.DeclareVectorInputPort("grasp_state", 1)
         self._records = self.DeclareAbstractInputPort("records", AbstractValue.Make(()))
         self.DeclareAbstractOutputPort("subverb", lambda: AbstractValue.Make(""),
