@@ -885,23 +885,23 @@ class PrimitivePlanner:
             raise _Refuse(f"manipulate {target} holding {held}: the recipe has no manipulation "
                           "of it left")
         hints = [h for h in hint.split(",") if h]
-        for k, hint in enumerate(hints):
-            if hint not in names:
-                raise _Refuse(f"manipulate {target} holding {held}: subverb '{hint}'"
+        for k, name in enumerate(hints):
+            if name not in names:
+                raise _Refuse(f"manipulate {target} holding {held}: subverb '{name}'"
                               f" is not allowed; allowed: {allowed(names)}")
-            rule = rules[names.index(hint)]
+            rule = rules[names.index(name)]
             if holds(rule):
                 return rule.name
-            achieved = ((hint in ("open", "unscrew", "lift") and not seated)
-                        or (hint in ("close", "screw", "insert") and seated))
+            achieved = ((name in ("open", "unscrew", "lift") and not seated)
+                        or (name in ("close", "screw", "insert") and seated))
             if achieved and k + 1 < len(hints):
                 continue
             if rule.when in ("loaded", "empty"):
                 state = (f"carries what it scooped from the {snapshot.held_load}"
                          if snapshot.held_load else "empty")
-                raise _Refuse(f"{hint} {target}: the {held} {state}")
+                raise _Refuse(f"{name} {target}: the {held} {state}")
             state = "on" if seated else "off"
-            raise _Refuse(f"{hint} {target}: the {held} is {state} its seat")
+            raise _Refuse(f"{name} {target}: the {held} is {state} its seat")
         for rule in rules:
             if holds(rule):
                 return rule.name
