@@ -229,3 +229,53 @@ def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_hol
     (record,) = executor.GetOutputPort("records").Eval(context)
     assert record.outcome == outcome and record.post_condition_met == (outcome == "done")
     assert "veto" in record.detail
+
+
+@pytest.mark.parametrize("move_first", [True, False])
+def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_first):
+    """The spoon in the gripper, not yet in the mug, and "manipulate the mug" fires (the eyes
+    on the mug, the spoon in hand: the recogniser calls the act while the move is still to
+    come). With ``move_before_manipulate`` the executor plans, shows and records the move to
+    the mug, and the manipulation stays unspent to fire once the spoon is there; without it the
+    manipulation is refused, no motion."""
+    from dataclasses import replace
+
+    from gaze_autonomy.autonomy.primitives import PrimitiveRequest
+
+    handles, _, planner = parts
+    reach = planner.plan(planner.world.initial_snapshot(), PrimitiveRequest("reach", "spoon"))
+    q_grasp = reach.stages[1].trajectory.final.q
+    station, station_handles = build_station(load_scenario("powdered_drink"))
+    station_context = station.CreateDefaultContext()
+    station_handles.plant.SetPositions(
+        station_handles.plant.GetMyMutableContextFromRoot(station_context),
+        station_handles.arm_instance, q_grasp)
+    poses = station.GetOutputPort("body_poses").Eval(station_context)
+    config = replace(CONFIG, move_before_manipulate=move_first)
+    executor = PrimitiveExecutor(planner, handles, config)
+    context = executor.CreateDefaultContext()
+    set_intent(executor, context, "manipulate", "mug", 1.0)
+    executor.GetInputPort("gaze_point").FixValue(context, np.full(3, np.nan))
+    executor.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+    executor.GetInputPort("arm_state").FixValue(context, np.concatenate([q_grasp, np.zeros(7)]))
+    executor.GetInputPort("gripper_state").FixValue(context, [0.0, 0.0])
+    executor.GetInputPort("grasp_state").FixValue(context, [float(handles.object_index("spoon"))])
+    executor.GetInputPort("buttons").FixValue(context, np.zeros(3))
+    held_still = arm(executor, context).copy()
+    simulator = Simulator(executor, context)
+    t = 0.0
+    while mode(executor, context) not in (Mode.EXECUTING, Mode.IDLE) or t < 0.1:
+        t += CONFIG.period_s
+        simulator.AdvanceTo(t)
+        assert t < 1.0
+    state = executor.state(context)
+    if move_first:
+        assert mode(executor, context) == Mode.EXECUTING
+        assert state.modes.active == ("move", "mug") and state.plan.request.verb == "move"
+        assert executor.GetOutputPort("current_primitive").Eval(context) == "move mug"
+        assert ("manipulate", "mug") not in state.modes.spent
+    else:
+        assert mode(executor, context) == Mode.IDLE
+        (record,) = state.records
+        assert record.outcome == "refused" and "bowl is not in the mug" in record.detail
+        assert np.array_equal(arm(executor, context), held_still)  # no motion

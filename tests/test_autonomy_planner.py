@@ -75,8 +75,16 @@ def test_a_manipulation_starts_only_where_the_move_left_the_object(planner):
         early = planner.plan(holding, PrimitiveRequest("manipulate", "mug", subverb=subverb))
         assert isinstance(early, Refusal), subverb
         assert "bowl is not in the mug" in early.reason, early.reason
+        # ... and the executor's ``move_before_manipulate`` asks for the move instead.
+        request = PrimitiveRequest("manipulate", "mug", subverb=subverb)
+        assert planner.move_comes_first(holding, request)
+    # Not for a pair without a move (the spoon has no move onto the table) or a reach.
+    assert not planner.move_comes_first(holding, PrimitiveRequest("manipulate", "table"))
+    assert not planner.move_comes_first(holding, PrimitiveRequest("reach", "mug"))
     moved = planned_outcome(planner.world, holding,
                             planner.plan(holding, PrimitiveRequest("move", "mug")))
+    assert not planner.move_comes_first(moved, PrimitiveRequest("manipulate", "mug",
+                                                                subverb="stir"))
     stir = planner.plan(moved, PrimitiveRequest("manipulate", "mug", subverb="stir"))
     assert isinstance(stir, Plan), stir.reason
     # In the mug, not in the pitcher.
@@ -181,6 +189,12 @@ def test_subverbs_come_from_the_affordance_table_and_the_state(planner):
     wrong = planner.plan(holding, PrimitiveRequest("manipulate", "pitcher", subverb="stir"))
     assert isinstance(wrong, Refusal) and "not allowed" in wrong.reason
     assert_within_limits(planner, holding, opened)
+    # Moved "to the pitcher" from its seat the lid would come off: that is the open, refused
+    # as a move (the recogniser's "move coffee_can" had lifted a lid off with no open done).
+    moved = planner.plan(holding, PrimitiveRequest("move", "pitcher"))
+    assert isinstance(moved, Refusal) and "on its seat already" in moved.reason
+    off = planned_outcome(planner.world, holding, opened)
+    assert isinstance(planner.plan(off, PrimitiveRequest("move", "pitcher")), Plan)
 
 
 def test_a_recipe_hint_passes_over_what_the_world_already_shows(planner):
@@ -256,13 +270,15 @@ def test_reach_transit_goes_over_a_tall_object_in_the_way(planner):
     assert reach.min_clearance_m >= 0.0
 
 
-@pytest.mark.parametrize("depth_m", [0.006, 0.02])
+@pytest.mark.parametrize("depth_m", [0.006, 0.012])
 def test_the_executors_scoop_in_the_coffee_can_is_seen_as_a_scoop(monkeypatch, depth_m):
     """In the closed loop the spoon sits in the gripper so that the coffee can's rim leaves
     room for the shallowest dip only (6 mm; 12 and 20 mm: 'clearance -1.7 mm'); that scoop
     came back up 8 mm and the operator, watching for a dip and lift, never saw it done (the
     loop waited its 30 s patience, twice an instant coffee). The scoop now ends with the bowl
-    SCOOP_RISE_M above where it dipped in, still inside the can, and a person sees it."""
+    SCOOP_RISE_M above where it dipped in, still inside the can, and a person sees it. (In
+    this dry run the spoon is where the nominal grasp puts it: 6 and 12 mm fit, 20 mm passes
+    the gripper 1 mm into the rim.)"""
     from gaze_autonomy.autonomy import primitives
     from gaze_autonomy.autonomy.primitives import SCOOP_RISE_M
     from gaze_autonomy.human.activity import Primitive

@@ -50,3 +50,32 @@ def test_the_event_log_marks_the_refused_trigger():
     assert log.events[0].outcome == ""
     log._mark_trigger_refused("reach", "mug")
     assert log.events[0].outcome == "refused" and log.events[1].kind == "intent_onset"
+
+
+def test_the_activity_is_matched_in_order_with_each_manipulations_subverb():
+    """A run's primitives are the executor's records done with their post-condition met, in
+    the script's order; a manipulation counts with its subverb: a lid lifted off by a move and
+    then a scoop of the coffee can is not its opening (the scoop had counted as the open)."""
+    from gaze_autonomy.autonomy.executor import PrimitiveRecord
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.loop.run import matched_primitives
+
+    script = [Primitive(verb="reach", target="coffee_can_lid"),
+              Primitive(verb="manipulate", target="coffee_can", held="coffee_can_lid",
+                        subverb="open"),
+              Primitive(verb="set_down", target="table", held="coffee_can_lid"),
+              Primitive(verb="reach", target="spoon")]
+
+    def done(verb, target, subverb="", met=True, outcome="done"):
+        return PrimitiveRecord(verb, target, subverb, "", outcome, met, "")
+
+    lifted = [done("reach", "coffee_can_lid"), done("move", "coffee_can"),
+              done("set_down", "table"), done("reach", "spoon"),
+              done("manipulate", "coffee_can", "scoop")]
+    assert matched_primitives(script, lifted) == 1
+    opened = [done("reach", "coffee_can_lid"), done("manipulate", "coffee_can", "close",
+                                                     outcome="aborted"),
+              done("manipulate", "coffee_can", "open"), done("set_down", "table", met=False),
+              done("set_down", "table"), done("reach", "spoon")]
+    assert matched_primitives(script, opened) == 4
+    assert matched_primitives(script, opened[:4]) == 2

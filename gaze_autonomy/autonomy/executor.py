@@ -257,6 +257,21 @@ class PrimitiveExecutor(LeafSystem):
             return frozenset({modes.candidate})
         return frozenset()
 
+    def _move_first(self, context, state: ExecutorState, t: float, modes: ModeState):
+        """With ``move_before_manipulate``, a manipulation that fired for a target the held
+        object is not at yet becomes the move there (``PrimitivePlanner.move_comes_first``):
+        the move is what is planned, shown and recorded, and the manipulation is not spent, so
+        it can fire once the object is there (the recogniser, seeing the eyes on the target
+        and the spoon in the hand, calls the act on it while the move is still to come)."""
+        verb, target = modes.active
+        if not self._config.move_before_manipulate or verb != "manipulate":
+            return modes
+        request = PrimitiveRequest(verb, target, self._subverb.Eval(context))
+        if not self._planner.move_comes_first(self._snapshot(context, state, t), request):
+            return modes
+        return replace(modes, active=("move", target),
+                       spent=(modes.spent - {modes.active}) | {("move", target)})
+
     def _disallowed(self, probabilities: dict, held: str) -> frozenset:
         """The pairs the gripper's content and the affordance table rule out now."""
         if not self._config.allowable_only:
@@ -329,6 +344,8 @@ class PrimitiveExecutor(LeafSystem):
             disallowed=self._disallowed(probabilities, held),
             waiting=self._waiting(context, modes, held),
         ), self._config)
+        if modes.mode == Mode.ARMED and new_modes.mode == Mode.PLANNING:
+            new_modes = self._move_first(context, state, t, new_modes)
         state = replace(state, modes=new_modes)
 
         if modes.mode == Mode.PLANNING and new_modes.mode == Mode.EXECUTING:

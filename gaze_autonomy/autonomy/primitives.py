@@ -447,7 +447,12 @@ class PrimitivePlanner:
                                                         CONTACT_CLEARANCE_M, ignore_goal,
                                                         tol_rad=max(goal_tol_rad,
                                                                     DEFAULT_ANGLE_TOL_RAD)),
-                                q_transit[-1]) + [self._ik(scene, final[0], q_goal, q_goal).q]
+                                q_transit[-1])
+        # The goal seeded by the descent's last point first: the goal solved from the start
+        # can lie on another branch (the wrist turned over), and the last segment then swings
+        # the held object through the target to reach it.
+        q_down.append(self._ik(scene, final[0], q_down[-1] if q_down else q_transit[-1],
+                               q_goal).q)
         state = start
         for label, qs, ignore in (("lift", q_lift, ignore_start), ("transit", q_transit, ()),
                                   ("descend", q_down, ignore_goal)):
@@ -560,6 +565,11 @@ class PrimitivePlanner:
         goal_kind = self.affordances.move_goal(held, target)
         if goal_kind is None:
             raise _Refuse(f"move {held} to {target}: not in the affordance table")
+        if goal_kind == "above_seat" and self._seated(snapshot, held, target):
+            # Moved "to" its container from its seat, a lid would come off it: that is the
+            # opening, not a move (and its post-condition would not be what the world shows).
+            raise _Refuse(f"move {held} to {target}: it is on its seat already (an open "
+                          "takes it off)")
         scene = self.world.posed(snapshot)
         start = self._start_state(snapshot)
         X_WT = snapshot.object_poses_W[target]
@@ -833,6 +843,31 @@ class PrimitivePlanner:
         method = getattr(self, f"_manipulate_{subverb}")
         stages, post, clearance = method(scene, snapshot, start, held, target)
         return Plan(request, subverb, held, stages, post, 0, clearance)
+
+    def move_comes_first(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> bool:
+        """Whether ``request``, a manipulation, needs the held object moved to its target first:
+        the affordance table has that move, the subverb the state and hint choose is one that
+        works only where the move leaves the object (stir, scoop, drop, pour, spray), and the
+        object is not there (``_check_at_target``). False for anything else, and where the
+        manipulation would be refused for another reason (no subverb left, an empty spoon):
+        those are refused as they are."""
+        held, target = snapshot.held, request.target
+        if (request.verb != "manipulate" or not held or target not in snapshot.object_poses_W
+                or self.affordances.move_goal(held, target) is None
+                or not np.all(np.isfinite(snapshot.q))):
+            return False
+        rules = self.affordances.subverbs(held, target)
+        try:
+            subverb = self._choose_subverb(snapshot, request, rules) if rules else ""
+        except _Refuse:
+            return False
+        if not subverb:
+            return False
+        try:
+            self._check_at_target(self.world.posed(snapshot), snapshot, held, target, subverb)
+        except _Refuse:
+            return True
+        return False
 
     def _check_at_target(self, scene, snapshot, held, target, subverb):
         """A manipulation works where the move left the held object: a spoon's bowl in the

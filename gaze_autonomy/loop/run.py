@@ -93,11 +93,14 @@ class LoopOutcome:
 
 def matched_primitives(primitives, records) -> int:
     """How many of the activity's ``primitives`` (in order) the executor's ``records`` hold
-    done with their post-condition met, each matched after the previous one."""
-    done = [(r.verb, r.target) for r in records if r.outcome == "done" and r.post_condition_met]
+    done with their post-condition met, each matched after the previous one: the verb and
+    target, and for a manipulation its subverb (a scoop of the coffee can is not its opening)."""
+    done = [(r.verb, r.target, r.subverb if r.verb == "manipulate" else "")
+            for r in records if r.outcome == "done" and r.post_condition_met]
     k = 0
     for n, p in enumerate(primitives):
-        want = (p.verb, TABLE if p.verb == "set_down" else p.target)
+        want = (p.verb, TABLE if p.verb == "set_down" else p.target,
+                (p.subverb or "") if p.verb == "manipulate" else "")
         while k < len(done) and done[k] != want:
             k += 1
         if k == len(done):

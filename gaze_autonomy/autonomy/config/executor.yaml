@@ -29,6 +29,13 @@ renormalise_after_veto: true
 # as often, but it also turns the recogniser's spread-out output during idle gaze into
 # confident allowable pairs (55 against 21 false fires a minute; docs/studies/loop_trigger).
 allowable_only: false
+# A manipulation fired for a target the held object is not at yet (the spoon's bowl not in
+# the mug) is carried out as its precondition, the move there; the manipulation stays unspent
+# and fires again once the object is there. The recogniser sees no arm motion, only the eyes
+# on the target and the spoon in the hand, which in the corpus is the act on the target: in
+# closed loop (instant coffee, seed 0) "manipulate mug" fired 30 times after the scoop and was
+# refused each time while the intended "move mug" never fired.
+move_before_manipulate: true
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
