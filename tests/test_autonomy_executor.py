@@ -231,13 +231,13 @@ def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_hol
     assert "veto" in record.detail
 
 
-@pytest.mark.parametrize("move_first", [True, False])
-def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_first):
+@pytest.mark.parametrize("move_first, confirm", [(True, False), (False, False), (True, True)])
+def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_first, confirm):
     """The spoon in the gripper, not yet in the mug, and "manipulate the mug" fires (the eyes
     on the mug, the spoon in hand: the recogniser calls the act while the move is still to
     come). With ``move_before_manipulate`` the executor plans, shows and records the move to
     the mug, and the manipulation stays unspent to fire once the spoon is there; without it the
-    manipulation is refused, no motion."""
+    manipulation is refused, no motion. In confirm mode the operator is shown the move."""
     from dataclasses import replace
 
     from gaze_autonomy.autonomy.primitives import PrimitiveRequest
@@ -251,7 +251,7 @@ def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_firs
         station_handles.plant.GetMyMutableContextFromRoot(station_context),
         station_handles.arm_instance, q_grasp)
     poses = station.GetOutputPort("body_poses").Eval(station_context)
-    config = replace(CONFIG, move_before_manipulate=move_first)
+    config = replace(CONFIG, move_before_manipulate=move_first, confirm_required=confirm)
     executor = PrimitiveExecutor(planner, handles, config)
     context = executor.CreateDefaultContext()
     set_intent(executor, context, "manipulate", "mug", 1.0)
@@ -267,9 +267,15 @@ def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_firs
     while mode(executor, context) not in (Mode.EXECUTING, Mode.IDLE) or t < 0.1:
         t += CONFIG.period_s
         simulator.AdvanceTo(t)
+        if confirm and mode(executor, context) == Mode.ARMED:
+            break
         assert t < 1.0
     state = executor.state(context)
-    if move_first:
+    if confirm:
+        assert mode(executor, context) == Mode.ARMED and state.modes.candidate == ("move", "mug")
+        assert executor.GetOutputPort("current_primitive").Eval(context) == "move mug"
+        assert np.array_equal(arm(executor, context), held_still)
+    elif move_first:
         assert mode(executor, context) == Mode.EXECUTING
         assert state.modes.active == ("move", "mug") and state.plan.request.verb == "move"
         assert executor.GetOutputPort("current_primitive").Eval(context) == "move mug"

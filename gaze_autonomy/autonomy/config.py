@@ -42,9 +42,10 @@ class ExecutorConfig:
     # empty one; a pair not in the affordance table) count as 0 and the rest are divided by
     # 1 - their sum: P(b | allowable), the executor's knowledge of the world as a prior.
     allowable_only: bool = False
-    # A manipulation of a target the held object is not at yet (the spoon's bowl not in the
-    # mug, the pitcher's spout not over it) is carried out as its precondition, the move of
-    # the held object to that target; the manipulation can fire again once it is there.
+    # The probability of a manipulation of a target the held object is not at yet (the
+    # spoon's bowl not in the mug, the pitcher's spout not over it) counts for its
+    # precondition, the move of the held object there; the manipulation, never spent, can
+    # fire once it is there.
     move_before_manipulate: bool = True
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a

@@ -7,6 +7,7 @@ system's only state is one abstract ``ExecutorState`` value in its Context, repl
 mutated) by a periodic unrestricted update every ``config.period_s``.
 """
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -257,20 +258,33 @@ class PrimitiveExecutor(LeafSystem):
             return frozenset({modes.candidate})
         return frozenset()
 
-    def _move_first(self, context, state: ExecutorState, t: float, modes: ModeState):
-        """With ``move_before_manipulate``, a manipulation that fired for a target the held
-        object is not at yet becomes the move there (``PrimitivePlanner.move_comes_first``):
-        the move is what is planned, shown and recorded, and the manipulation is not spent, so
-        it can fire once the object is there (the recogniser, seeing the eyes on the target
-        and the spoon in the hand, calls the act on it while the move is still to come)."""
-        verb, target = modes.active
-        if not self._config.move_before_manipulate or verb != "manipulate":
-            return modes
-        request = PrimitiveRequest(verb, target, self._subverb.Eval(context))
-        if not self._planner.move_comes_first(self._snapshot(context, state, t), request):
-            return modes
-        return replace(modes, active=("move", target),
-                       spent=(modes.spent - {modes.active}) | {("move", target)})
+    def _moves_first(self, context, state: ExecutorState, t: float, probabilities: dict,
+                     held: str) -> dict:
+        """With ``move_before_manipulate``: the probability of a manipulation of a target the
+        held object is not at yet (``PrimitivePlanner.move_comes_first``) counts for the move
+        there, its precondition, and the manipulation's is 0. The recogniser sees no arm
+        motion, only the eyes on the target and the spoon in the hand, which in the corpus is
+        the act on the target; the move is then what dwells, fires, is shown for a confirm and
+        is recorded, and the manipulation, never spent, fires once the object is there.
+        Judged only for manipulations near the threshold (each judgement poses the scene)."""
+        if not self._config.move_before_manipulate or not held:
+            return probabilities
+        low = self._config.threshold - self._config.hysteresis
+        asked = [k for k, p in probabilities.items()
+                 if k[0] == "manipulate" and math.isfinite(p) and p >= low]
+        if not asked:
+            return probabilities
+        snapshot = self._snapshot(context, state, t)
+        subverb = self._subverb.Eval(context)
+        out = dict(probabilities)
+        for key in asked:
+            if self._planner.move_comes_first(snapshot,
+                                              PrimitiveRequest(key[0], key[1], subverb)):
+                move = ("move", key[1])
+                p_move = out.get(move, 0.0)
+                out[move] = (p_move if math.isfinite(p_move) else 0.0) + out.pop(key)
+                out[key] = 0.0
+        return out
 
     def _disallowed(self, probabilities: dict, held: str) -> frozenset:
         """The pairs the gripper's content and the affordance table rule out now."""
@@ -307,8 +321,9 @@ class PrimitiveExecutor(LeafSystem):
         buttons = np.asarray(self._buttons.Eval(context)) > 0.5
         safety_stop = (self._safety_stop.HasValue(context)
                        and self._safety_stop.Eval(context)[0] > 0.5)
-        probabilities = self._probability_dict(context)
         X_WO, held, held_index, _ = self._observe(context)
+        probabilities = self._moves_first(context, state, t, self._probability_dict(context),
+                                          held)
         q = np.asarray(self._arm.Eval(context)[:7])
         modes = state.modes
         plan_ok, plan_reason, plan = None, "", None
@@ -344,8 +359,6 @@ class PrimitiveExecutor(LeafSystem):
             disallowed=self._disallowed(probabilities, held),
             waiting=self._waiting(context, modes, held),
         ), self._config)
-        if modes.mode == Mode.ARMED and new_modes.mode == Mode.PLANNING:
-            new_modes = self._move_first(context, state, t, new_modes)
         state = replace(state, modes=new_modes)
 
         if modes.mode == Mode.PLANNING and new_modes.mode == Mode.EXECUTING:

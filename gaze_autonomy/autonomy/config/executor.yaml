@@ -29,9 +29,9 @@ renormalise_after_veto: true
 # as often, but it also turns the recogniser's spread-out output during idle gaze into
 # confident allowable pairs (55 against 21 false fires a minute; docs/studies/loop_trigger).
 allowable_only: false
-# A manipulation fired for a target the held object is not at yet (the spoon's bowl not in
-# the mug) is carried out as its precondition, the move there; the manipulation stays unspent
-# and fires again once the object is there. The recogniser sees no arm motion, only the eyes
+# The probability of a manipulation of a target the held object is not at yet (the spoon's
+# bowl not in the mug) counts for its precondition, the move there; the manipulation, never
+# spent, fires once the object is there. The recogniser sees no arm motion, only the eyes
 # on the target and the spoon in the hand, which in the corpus is the act on the target: in
 # closed loop (instant coffee, seed 0) "manipulate mug" fired 30 times after the scoop and was
 # refused each time while the intended "move mug" never fired.
