@@ -119,6 +119,15 @@ def test_a_spoon_drops_only_what_it_scooped(planner):
     assert isinstance(again, Plan) and again.subverb == "drop"  # the only one that fits
     refused = planner.plan(loaded, PrimitiveRequest("manipulate", "pitcher", subverb="scoop"))
     assert isinstance(refused, Refusal) and "carries what it scooped" in refused.reason
+    # The dry run keeps the load of a spoon set down and grasped again, as the executor does.
+    gaze = (0.35, -0.25, planner.table_z)
+    put = planned_outcome(planner.world, loaded, planner.plan(
+        loaded, PrimitiveRequest("set_down", "table", gaze_point_W=gaze)))
+    assert put.held == "" and put.held_load == "" and put.loads == {"spoon": "pitcher"}
+    regrasp = planner.plan(put, PrimitiveRequest("reach", "spoon"))
+    assert isinstance(regrasp, Plan), regrasp.reason
+    again_held = planned_outcome(planner.world, put, regrasp)
+    assert again_held.held_load == "pitcher" and again_held.loads == {}
 
     def record(verb, subverb="", held="spoon", met=True, outcome="done"):
         return PrimitiveRecord(verb, "pitcher", subverb, held, outcome, met, "")

@@ -1223,6 +1223,10 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
     q, held, X_GO = snapshot.q, snapshot.held, snapshot.X_GO
     poses = dict(snapshot.object_poses_W)
     width = snapshot.gripper_width_m
+    load, loads = snapshot.held_load, dict(snapshot.loads)
+    if plan.request.verb == "manipulate":
+        load = plan.request.target if plan.subverb == "scoop" else (
+            "" if plan.subverb == "drop" else load)
     riders = {}
     for stage in plan.stages:
         if stage.trajectory is not None:
@@ -1244,6 +1248,7 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
             held = stage.grasp_target
             X_GO = np.linalg.inv(scene.X_WG(q)) @ poses[held]
             width = 0.0
+            load = loads.pop(held, "")
         elif stage.kind == "release":
             if plan.post.kind == "placed":
                 poses[held][2, 3] = plan.post.params["table_z"]
@@ -1251,13 +1256,11 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
                 X_C = poses[plan.post.target]
                 poses[held] = X_C @ geo.frame_in_object(plan.post.target, "lid_seat") @ geo.X(
                     geo.Rz(geo.yaw_rad(np.linalg.inv(X_C) @ poses[held])))
-            held, X_GO, width = "", None, GRIPPER_STROKE_M
-    load = snapshot.held_load if held == snapshot.held else ""
-    if plan.request.verb == "manipulate":
-        load = plan.request.target if plan.subverb == "scoop" else (
-            "" if plan.subverb == "drop" else load)
+            if held and load:
+                loads[held] = load
+            held, X_GO, width, load = "", None, GRIPPER_STROKE_M, ""
     return WorldSnapshot(q=np.asarray(q), object_poses_W=poses, held=held, X_GO=X_GO,
-                         gripper_width_m=width, held_load=load)
+                         gripper_width_m=width, held_load=load, loads=loads)
 
 
 def subverb_hint_for(hint: str, target: str) -> str:

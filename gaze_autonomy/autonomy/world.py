@@ -60,6 +60,9 @@ class WorldSnapshot:
     # ``primitives.held_load``). The affordance table's 'loaded' / 'empty' conditions read it.
     held_load: str = ""
     a: np.ndarray = field(default_factory=lambda: np.zeros(7))
+    # What the objects not held carry (a spoon set down loaded keeps its load, as in
+    # ``primitives.held_load``): for the dry run (``planned_outcome``), object -> container.
+    loads: dict = field(default_factory=dict)
 
 
 class PlanningScene:
