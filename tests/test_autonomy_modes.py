@@ -165,9 +165,17 @@ def test_after_a_veto_the_next_most_likely_pair_fires():
     plain = ExecutorConfig(threshold=0.5, dwell_s=0.2, hysteresis=0.1, period_s=0.01,
                            renormalise_after_veto=False)
     assert Mode.PLANNING not in modes(run(stream, plain, state=aborted))
-    # The veto is forgotten once the vetoed pair has fallen below threshold - hysteresis.
-    later = run([(1.0, {REACH_MUG: 0.2, REACH_SPOON: 0.1}, {})], config, state=aborted)
-    assert later[-1].vetoed == frozenset()
+    # The veto is forgotten once the vetoed pair has stayed below threshold - hysteresis for
+    # veto_release_s (1 s); a shorter dip (a saccade away and back) keeps it.
+    low = {REACH_MUG: 0.2, REACH_SPOON: 0.1}
+    dip = run([(1.0 + k * DT, low, {}) for k in range(30)]
+              + [(1.3 + k * DT, split, {}) for k in range(40)], config, state=aborted)
+    assert all(s.vetoed == {REACH_MUG} for s in dip)
+    assert REACH_MUG not in {s.active for s in dip if s.mode == Mode.PLANNING}
+    later = run([(1.0 + k * DT, low, {}) for k in range(101)], config, state=aborted)
+    assert later[-2].vetoed == {REACH_MUG} and later[-1].vetoed == frozenset()
+    refire = run([(2.01 + k * DT, split, {}) for k in range(40)], config, state=later[-1])
+    assert [s.active for s in refire if s.mode == Mode.PLANNING][:1] == [REACH_MUG]
 
 
 def test_a_veto_while_armed_also_renormalises():

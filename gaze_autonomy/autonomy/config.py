@@ -37,6 +37,9 @@ class ExecutorConfig:
     # After a veto the vetoed pair counts as 0 and the others are renormalised
     # (P(b | not a) = P(b) / (1 - P(a))) until it falls below threshold - hysteresis.
     renormalise_after_veto: bool = True
+    # A vetoed pair stays vetoed until its probability has stayed below threshold - hysteresis
+    # this long (s): a dip in a saccade does not release it.
+    veto_release_s: float = 1.0
     # The recogniser's pairs conditioned on what the arm can do now (``allowable_only``): pairs
     # the world rules out (a reach with a full gripper; move, manipulate or set down with an
     # empty one; a pair not in the affordance table) count as 0 and the rest are divided by
@@ -151,7 +154,7 @@ def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -
         fail("threshold", f"is {config.threshold}; expected in (0, 1]")
     if not 0.0 <= config.hysteresis < config.threshold:
         fail("hysteresis", f"is {config.hysteresis}; expected in [0, threshold)")
-    for key in ("dwell_s",):
+    for key in ("dwell_s", "veto_release_s"):
         if getattr(config, key) < 0:
             fail(key, f"is {getattr(config, key)}; expected >= 0")
     if not 0.0 < config.joint_velocity_fraction <= 1.0:

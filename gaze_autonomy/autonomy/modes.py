@@ -9,11 +9,13 @@ above threshold re-plans it (``retarget``; not in confirm mode). A pair that fir
 ``threshold - hysteresis`` before it can fire again, so a steady high probability triggers
 a primitive once.
 
-A veto says "not that one": with ``renormalise_after_veto`` the vetoed pair counts as 0 while
-its probability stays at or above ``threshold - hysteresis`` and the other pairs are divided by
-1 - its probability (:func:`given_not`), so the next most likely pair can fire: a recogniser
-that splits a lid and the pitcher it sits on 53 / 47 fires the first, is vetoed, and the
-second becomes ~1.
+A veto says "not that one": with ``renormalise_after_veto`` the vetoed pair counts as 0 until
+its probability has stayed below ``threshold - hysteresis`` for ``veto_release_s``, and the
+other pairs are divided by 1 - its probability (:func:`given_not`), so the next most likely
+pair can fire: a recogniser that splits a lid and the pitcher it sits on 53 / 47 fires the
+first, is vetoed, and the second becomes ~1. (Released at the first dip below the band, a
+vetoed "reach mug" fired again 0.5 s after each of 30 vetoes while the operator looked
+back at the spoon beside the mug.)
 
 With ``allowable_only`` the pairs the world rules out (``ModeInputs.disallowed``: what the
 gripper holds and the affordance table say cannot be done now) count as 0 and the rest are
@@ -58,6 +60,8 @@ class ModeState:
     # below threshold - hysteresis: with ``renormalise_after_veto`` they count as 0 and the
     # other pairs are renormalised (module docstring).
     vetoed: frozenset = frozenset()
+    # ((pair, t), …): since when each vetoed pair has been below threshold - hysteresis.
+    vetoed_below_since: tuple = ()
     retarget: bool = False
     reason: str = ""
 
@@ -106,10 +110,19 @@ def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig
     """Updates the dwelling candidate and the spent and vetoed sets from the probabilities."""
     low = config.threshold - config.hysteresis
     spent = frozenset(k for k in state.spent if p.get(k, 0.0) >= low)
-    vetoed = frozenset(k for k in state.vetoed if p.get(k, 0.0) >= low)
+    # A vetoed pair is released once it has stayed below the band for veto_release_s.
+    since = dict(state.vetoed_below_since)
+    vetoed, below = set(), {}
+    for k in state.vetoed:
+        if p.get(k, 0.0) >= low:
+            vetoed.add(k)
+        elif t - since.get(k, t) < config.veto_release_s - 1e-9:
+            vetoed.add(k)
+            below[k] = since.get(k, t)
+    vetoed = frozenset(vetoed)
     if config.renormalise_after_veto:
         p = given_not(p, vetoed)
-    candidate, since = state.candidate, state.candidate_since_s
+    candidate, since_s = state.candidate, state.candidate_since_s
     if candidate is not None and p.get(candidate, 0.0) < low:
         candidate = None
     eligible = {k: v for k, v in p.items()
@@ -117,9 +130,9 @@ def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig
     if eligible:
         best = max(eligible, key=eligible.get)
         if candidate is None or (best != candidate and eligible[best] > p.get(candidate, 0.0)):
-            candidate, since = best, t
-    return replace(state, candidate=candidate, candidate_since_s=since, spent=spent,
-                   vetoed=vetoed)
+            candidate, since_s = best, t
+    return replace(state, candidate=candidate, candidate_since_s=since_s, spent=spent,
+                   vetoed=vetoed, vetoed_below_since=tuple(sorted(below.items())))
 
 
 def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> ModeState:

@@ -24,6 +24,11 @@ allow_retarget: true
 # P(b | not a) = P(b) / (1 - P(a)), so the next most likely pair can fire (two objects the
 # recogniser splits 53 / 47, a lid on its pitcher, are then told apart by one veto).
 renormalise_after_veto: true
+# ... and a vetoed pair is released only once its probability has stayed below
+# threshold - hysteresis this long (s). Released at the first dip, a vetoed "reach mug" fired
+# again 0.5 s after each of 30 vetoes while the operator looked back at the spoon beside it
+# (powdered drink, recogniser, seed 0, after an idle period).
+veto_release_s: 1.0
 # Condition the pairs on what the gripper's content and the affordance table allow now
 # (P(pair | allowable)). Off: replayed on closed-loop streams it fires the intended pair about
 # as often, but it also turns the recogniser's spread-out output during idle gaze into
