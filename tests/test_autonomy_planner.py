@@ -374,3 +374,24 @@ def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it():
     spot = result.post.params["spot_W"]
     assert np.linalg.norm(spot - c) <= r
     assert np.linalg.norm(spot - gaze[:2]) < np.linalg.norm(gaze[:2] - c) - r + 0.15
+
+
+def test_a_screw_with_the_cap_off_its_seat_inserts_it_first():
+    """The recipe's "screw" needs the cap inserted: a wrong trigger had done the insert early,
+    the cap was set down off the bottle again, and the screw was refused for ever ("the
+    spray_bottle_cap is off its seat"). With the cap off its seat the hint "screw" gives the
+    insert; seated, the screw."""
+    planner = PrimitivePlanner(PlanningWorld(load_scenario("cleaning_sponge")),
+                               load_affordances())
+    snapshot = planner.world.initial_snapshot()
+    for request in (PrimitiveRequest("reach", "spray_bottle_cap"),
+                    PrimitiveRequest("manipulate", "spray_bottle", "unscrew"),
+                    PrimitiveRequest("manipulate", "spray_bottle", "lift")):
+        plan = planner.plan(snapshot, request)
+        assert isinstance(plan, Plan), plan.reason
+        snapshot = planned_outcome(planner.world, snapshot, plan)
+    insert = planner.plan(snapshot, PrimitiveRequest("manipulate", "spray_bottle", "screw"))
+    assert isinstance(insert, Plan) and insert.subverb == "insert", insert
+    seated = planned_outcome(planner.world, snapshot, insert)
+    screw = planner.plan(seated, PrimitiveRequest("manipulate", "spray_bottle", "screw"))
+    assert isinstance(screw, Plan) and screw.subverb == "screw", screw

@@ -122,6 +122,10 @@ SPRAY_DISTANCES_M = (0.25, 0.20, 0.15)
 SPRAY_HOLD_S = 1.0
 # The subverb hint that says the recipe has no manipulation of the pair left (refused).
 NO_SUBVERB_LEFT = "none"
+# A subverb that needs the held object on its seat, and the one that seats it: with the cap
+# off its seat, the screw's hint gives the insert first (an insert a wrong trigger did early,
+# the cap since taken off again, is needed again: the recipe's screw had been refused for ever).
+SEATED_FIRST = {"screw": "insert"}
 # How far outside its working place a held object may be for a manipulation to start (m):
 # _check_at_target.
 AT_TARGET_TOL_M = 0.02
@@ -931,6 +935,10 @@ class PrimitivePlanner:
                         or (name in ("close", "screw", "insert") and seated))
             if achieved and k + 1 < len(hints):
                 continue
+            first = SEATED_FIRST.get(name)
+            if (rule.when == "held_seated" and not seated and first in names
+                    and holds(rules[names.index(first)])):
+                return first
             if rule.when in ("loaded", "empty"):
                 state = (f"carries what it scooped from the {snapshot.held_load}"
                          if snapshot.held_load else "empty")
