@@ -352,11 +352,10 @@ def test_the_reach_sphere_holds_every_grasp_frame_pose():
     assert np.allclose(wrist, X_WF[:, 6, :3, 3], atol=1e-9)  # p_G is joint 7's origin
 
 
-def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it():
-    """The closed loop's cleaning sponge: the ray past the small lifted cap met the table's
-    far end (1.1 m from the arm's shoulder), every spot near it was out of reach, and 96 IK
-    failures took a minute before the refusal. The candidates are the free spots within
-    reach nearest the gaze point (``kinematics.reach_sphere``)."""
+@pytest.fixture(scope="module")
+def cap_lifted():
+    """The cleaning sponge's planner, and the world after the spray bottle's cap is reached,
+    unscrewed and lifted off (a dry run)."""
     planner = PrimitivePlanner(PlanningWorld(load_scenario("cleaning_sponge")),
                                load_affordances())
     snapshot = planner.world.initial_snapshot()
@@ -366,6 +365,15 @@ def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it():
         plan = planner.plan(snapshot, request)
         assert isinstance(plan, Plan), plan.reason
         snapshot = planned_outcome(planner.world, snapshot, plan)
+    return planner, snapshot
+
+
+def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it(cap_lifted):
+    """The closed loop's cleaning sponge: the ray past the small lifted cap met the table's
+    far end (1.1 m from the arm's shoulder), every spot near it was out of reach, and 96 IK
+    failures took a minute before the refusal. The candidates are the free spots within
+    reach nearest the gaze point (``kinematics.reach_sphere``)."""
+    planner, snapshot = cap_lifted
     gaze = np.array([0.965, 0.013, planner.table_z])
     c, r = planner._reach_disc(snapshot, "spray_bottle_cap")
     assert np.linalg.norm(gaze[:2] - c) > r  # beyond reach for certain
@@ -376,20 +384,12 @@ def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it():
     assert np.linalg.norm(spot - gaze[:2]) < np.linalg.norm(gaze[:2] - c) - r + 0.15
 
 
-def test_a_screw_with_the_cap_off_its_seat_inserts_it_first():
+def test_a_screw_with_the_cap_off_its_seat_inserts_it_first(cap_lifted):
     """The recipe's "screw" needs the cap inserted: a wrong trigger had done the insert early,
     the cap was set down off the bottle again, and the screw was refused for ever ("the
     spray_bottle_cap is off its seat"). With the cap off its seat the hint "screw" gives the
     insert; seated, the screw."""
-    planner = PrimitivePlanner(PlanningWorld(load_scenario("cleaning_sponge")),
-                               load_affordances())
-    snapshot = planner.world.initial_snapshot()
-    for request in (PrimitiveRequest("reach", "spray_bottle_cap"),
-                    PrimitiveRequest("manipulate", "spray_bottle", "unscrew"),
-                    PrimitiveRequest("manipulate", "spray_bottle", "lift")):
-        plan = planner.plan(snapshot, request)
-        assert isinstance(plan, Plan), plan.reason
-        snapshot = planned_outcome(planner.world, snapshot, plan)
+    planner, snapshot = cap_lifted
     insert = planner.plan(snapshot, PrimitiveRequest("manipulate", "spray_bottle", "screw"))
     assert isinstance(insert, Plan) and insert.subverb == "insert", insert
     seated = planned_outcome(planner.world, snapshot, insert)
