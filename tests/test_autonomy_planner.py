@@ -395,3 +395,27 @@ def test_a_screw_with_the_cap_off_its_seat_inserts_it_first(cap_lifted):
     seated = planned_outcome(planner.world, snapshot, insert)
     screw = planner.plan(seated, PrimitiveRequest("manipulate", "spray_bottle", "screw"))
     assert isinstance(screw, Plan) and screw.subverb == "screw", screw
+
+
+def test_a_set_down_keeps_the_wrist_off_full_stretch():
+    """Set down at full stretch (the wrist 5.8 cm inside its reach sphere, the spray bottle
+    0.78 m out), the station's controller went unstable as the bottle met the table. A far
+    gaze point gives the nearest spot with joint 7's origin SET_DOWN_REACH_MARGIN_M inside."""
+    from gaze_autonomy.autonomy.primitives import SET_DOWN_REACH_MARGIN_M
+
+    planner = PrimitivePlanner(PlanningWorld(load_scenario("cleaning_sponge")),
+                               load_affordances())
+    snapshot = planner.world.initial_snapshot()
+    holding = planned_outcome(planner.world, snapshot,
+                              planner.plan(snapshot, PrimitiveRequest("reach", "spray_bottle")))
+    assert holding.held == "spray_bottle"
+    gaze = (0.78, 0.025, planner.table_z)
+    plan = planner.plan(holding, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+    assert isinstance(plan, Plan), plan.reason
+    put = planned_outcome(planner.world, holding, plan)
+    scene = planner.world.scene("spray_bottle")
+    wrist = scene.X_WG(plan.stages[2].trajectory.final.q) @ np.append(planner.p_G_wrist, 1.0)
+    inside = planner.reach_radius_m - np.linalg.norm(wrist[:3] - planner.reach_centre_W)
+    # (the goal's tilt tolerance lets the wrist sit ~17 mm off the margin; 44 mm without it)
+    assert inside >= SET_DOWN_REACH_MARGIN_M - 0.02, inside
+    assert np.linalg.norm(put.object_poses_W["spray_bottle"][:2, 3] - gaze[:2]) < 0.3

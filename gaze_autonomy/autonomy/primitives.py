@@ -101,6 +101,12 @@ SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
 SET_DOWN_SPOTS = 24
 SET_DOWN_SNOPT_CANDIDATES = 8
 SPOT_SPREAD_M = 0.04
+# Set-down spots keep joint 7's origin this far inside its reach sphere: at full stretch the
+# arm is near its stretched-out singularity, and setting the spray bottle down with the wrist
+# 5.8 cm inside the sphere (0.78 m out on the table) the station's controller went unstable
+# as the bottle met the table (joint 3 at 1.4 rad/s against a 0.01 rad/s command, 19 safety
+# violations; cleaning sponge, dwell trigger, seed 0).
+SET_DOWN_REACH_MARGIN_M = 0.08
 TABLE_EDGE_MARGIN_M = 0.03
 SPOON_DEPTH_BELOW_RIM_M = 0.04
 SPOON_TILT_RAD = np.deg2rad(30.0)
@@ -748,23 +754,26 @@ class PrimitivePlanner:
 
     def _reach_disc(self, snapshot, held):
         """(centre xy, radius) of the table-top disc outside which the held object cannot be
-        set down upright for certain: where joint 7's origin (``_wrist_in_object``, turned
-        with the object) stays inside its reach sphere for some yaw. None if nowhere."""
+        set down upright: where joint 7's origin (``_wrist_in_object``, turned with the
+        object) stays ``SET_DOWN_REACH_MARGIN_M`` inside its reach sphere for some yaw. None
+        if nowhere."""
         v = self._wrist_in_object(snapshot)
         dz = self.table_z + SET_DOWN_LIFT_M + v[2] - self.reach_centre_W[2]
-        if abs(dz) >= self.reach_radius_m:
+        reach = self.reach_radius_m - SET_DOWN_REACH_MARGIN_M
+        if abs(dz) >= reach:
             return None
-        radius = np.sqrt(self.reach_radius_m**2 - dz**2) + np.hypot(v[0], v[1])
+        radius = np.sqrt(reach**2 - dz**2) + np.hypot(v[0], v[1])
         return self.reach_centre_W[:2], float(radius)
 
     def _within_reach(self, snapshot, grid_xy, yaw):
         """Per spot: whether joint 7's origin, with the object upright at the spot turned to
-        ``yaw``, can be inside its reach sphere (a necessary condition for the IK): the goal's
+        ``yaw``, can be ``SET_DOWN_REACH_MARGIN_M`` inside its reach sphere: the goal's
         tolerances (1 mm, SET_DOWN_TILT_RAD) let it be |v| · SET_DOWN_TILT_RAD + 1 mm away."""
         v = geo.Rz(yaw) @ self._wrist_in_object(snapshot)
         p = np.column_stack([grid_xy, np.full(len(grid_xy), self.table_z + SET_DOWN_LIFT_M)])
         slack = np.linalg.norm(v) * SET_DOWN_TILT_RAD + 0.001
-        return np.linalg.norm(p + v - self.reach_centre_W, axis=1) <= self.reach_radius_m + slack
+        reach = self.reach_radius_m - SET_DOWN_REACH_MARGIN_M
+        return np.linalg.norm(p + v - self.reach_centre_W, axis=1) <= reach + slack
 
     def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
         """Free (spot (x, y), yaw) on the table within the arm's reach nearest the gaze point,
