@@ -419,3 +419,25 @@ def test_a_set_down_keeps_the_wrist_off_full_stretch():
     # (the goal's tilt tolerance lets the wrist sit ~17 mm off the margin; 44 mm without it)
     assert inside >= SET_DOWN_REACH_MARGIN_M - 0.02, inside
     assert np.linalg.norm(put.object_poses_W["spray_bottle"][:2, 3] - gaze[:2]) < 0.3
+
+
+@pytest.mark.parametrize("spoon_yaw_deg", [45, 90])
+def test_a_loaded_spoon_goes_into_the_mug_where_it_can_drop(planner, spoon_yaw_deg):
+    """A spoon set down and grasped again, turned 45-135° from where it began, went into the
+    mug where no roll of the drop could be reached (refused 11 times in closed loop): a loaded
+    spoon's move goal is one from which the drop's roll can be reached, either way round."""
+    import dataclasses
+
+    snapshot = planner.world.initial_snapshot()
+    X = snapshot.object_poses_W["spoon"].copy()
+    X[:3, :3] = geo.Rz(np.deg2rad(spoon_yaw_deg)) @ X[:3, :3]
+    snapshot = dataclasses.replace(snapshot,
+                                   object_poses_W={**snapshot.object_poses_W, "spoon": X})
+    holding = dataclasses.replace(planned_outcome(
+        planner.world, snapshot, planner.plan(snapshot, PrimitiveRequest("reach", "spoon"))),
+        held_load="pitcher")
+    move = planner.plan(holding, PrimitiveRequest("move", "mug"))
+    assert isinstance(move, Plan), move.reason
+    drop = planner.plan(planned_outcome(planner.world, holding, move),
+                        PrimitiveRequest("manipulate", "mug", "drop"))
+    assert isinstance(drop, Plan) and drop.subverb == "drop", drop

@@ -603,6 +603,14 @@ class PrimitivePlanner:
                 reasons.append(f"the pour's tilt cannot be reached from the goal at yaw "
                                f"{np.rad2deg(geo.yaw_rad(X_goal)):.0f} deg")
                 continue
+            # A loaded spoon goes in to drop what it carries: a goal from which it cannot be
+            # rolled either way is no goal (a spoon set down and grasped again went into the
+            # mug where no roll could be reached, and its drop was refused 11 times).
+            if (goal_kind == "spoon_into" and snapshot.held_load
+                    and not self._drop_reachable(scene, held, target, X_goal, end.q)):
+                reasons.append(f"the drop's roll cannot be reached from the goal at yaw "
+                               f"{np.rad2deg(geo.yaw_rad(X_goal)):.0f} deg")
+                continue
             post = PostCondition("held_at", held, target, {"X_WO": X_goal})
             return Plan(request, "", held, stages, post, 0, clearance)
         raise _Refuse(f"move {held} to {target} ({goal_kind}): " + "; ".join(reasons[:3]))
@@ -1023,17 +1031,30 @@ class PrimitivePlanner:
             return [self._motion("scoop", trajectory, monitored=True)], post, clearance
         raise _Refuse("scoop: " + "; ".join(reasons))
 
+    def _drop_rolls(self, X_WS, sign):
+        """The drop's poses: the spoon rolled ``sign`` · DROP_ROLL_DEG about its long axis
+        in steps and back, the bowl staying where it is."""
+        rolls = sign * DROP_ROLL_DEG * np.deg2rad([1 / 3, 2 / 3, 1, 2 / 3, 1 / 3, 0])
+        return [geo.rotate_about(X_WS, self._bowl_in(X_WS), X_WS[:3, 0], a) for a in rolls]
+
+    def _drop_reachable(self, scene, held, target, X_WS, q):
+        """Whether the drop's full roll, either way round, can be reached from the arm at
+        ``q`` holding the spoon at X_WS (IK of the rolled pose only)."""
+        for sign in (1.0, -1.0):
+            rolled = self._drop_rolls(X_WS, sign)[2]
+            goal = self._pose_goals("drop roll", held, [rolled], 0.0, ((held, target),))[0]
+            if self._ik(scene, goal, q, q, raise_on_fail=False).success:
+                return True
+        return False
+
     def _manipulate_drop(self, scene, snapshot, start, held, target):
         """Roll the spoon about its long axis (either way round, whichever the arm can) and
         back, the bowl staying where it is."""
         X_WS = scene.X_WO(held, snapshot.q)
-        bowl = self._bowl_in(X_WS)
-        axis = X_WS[:3, 0]
         ignore = ((held, target),)
         reasons = []
         for sign in (1.0, -1.0):
-            rolls = sign * DROP_ROLL_DEG * np.deg2rad([1 / 3, 2 / 3, 1, 2 / 3, 1 / 3, 0])
-            poses = [geo.rotate_about(X_WS, bowl, axis, a) for a in rolls]
+            poses = self._drop_rolls(X_WS, sign)
             try:
                 trajectory, clearance = self._held_path(scene, start, held, poses, "drop",
                                                         ignore=ignore, min_distance_m=0.0)
