@@ -78,13 +78,13 @@ def test_the_recipe_gives_the_next_manipulation_of_the_held_object_on_its_target
     assert script[:3] == (("pitcher_lid", "pitcher", "open"), ("spoon", "pitcher", "stir"),
                           ("spoon", "pitcher", "scoop"))
     records = [_done("reach", "spoon", "")]
-    assert signals.script_subverb(script, records, "spoon", "pitcher") == "stir"
+    assert signals.script_subverbs(script, records, "spoon", "pitcher")[0] == "stir"
     records.append(_done("manipulate", "pitcher", "spoon", "stir"))
-    assert signals.script_subverb(script, records, "spoon", "pitcher") == "scoop"
-    assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
+    assert signals.script_subverbs(script, records, "spoon", "pitcher")[0] == "scoop"
+    assert signals.script_subverbs(script, records, "spoon", "mug")[0] == "drop"
     records += [_done("manipulate", "pitcher", "spoon", "scoop")] * 2
-    assert signals.script_subverb(script, records, "spoon", "pitcher") == ""  # recipe is past it
-    assert signals.script_subverb(script, records, "", "pitcher") == ""
+    assert signals.script_subverbs(script, records, "spoon", "pitcher") == ()  # recipe is past it
+    assert signals.script_subverbs(script, records, "", "pitcher") == ()
 
 
 def test_the_recipe_does_not_run_ahead_of_what_was_done():
@@ -94,11 +94,11 @@ def test_the_recipe_does_not_run_ahead_of_what_was_done():
     script = signals.script_manipulations(load_activity("instant_coffee").primitives("dominant"))
     assert [s for h, t, s in script if (h, t) == ("spoon", "mug")] == ["drop", "drop", "stir"]
     records = [_done("manipulate", "mug", "spoon", "stir")] * 3
-    assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
+    assert signals.script_subverbs(script, records, "spoon", "mug")[0] == "drop"
     records.append(_done("manipulate", "mug", "spoon", "drop"))
-    assert signals.script_subverb(script, records, "spoon", "mug") == "drop"
+    assert signals.script_subverbs(script, records, "spoon", "mug")[0] == "drop"
     records.append(_done("manipulate", "mug", "spoon", "drop"))
-    assert signals.script_subverb(script, records, "spoon", "mug") == "stir"
+    assert signals.script_subverbs(script, records, "spoon", "mug")[0] == "stir"
     assert signals.script_subverbs(script, records[:3], "spoon", "mug") == ("drop", "drop",
                                                                            "stir")
     assert signals.script_subverbs(script, records, "", "mug") == ()

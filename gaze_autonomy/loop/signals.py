@@ -95,23 +95,15 @@ def script_manipulations(primitives) -> tuple:
     return tuple((p.held, p.target, p.subverb) for p in primitives if p.verb == "manipulate")
 
 
-def script_subverb(script: tuple, records, held: str, target: str) -> str:
-    """The subverb the recipe has next for manipulating ``target`` with ``held``.
+def script_subverbs(script: tuple, records, held: str, target: str) -> tuple:
+    """The recipe's manipulations of ``target`` with ``held`` not done yet, in order.
 
     The script's manipulations of ``target`` with ``held`` (from :func:`script_manipulations`)
     are taken in order, each once the executor has done one with that subverb (``records``
     with outcome 'done', any post-condition): pitcher + spoon is stir, then scoop, then scoop
     in the powdered drink. A manipulation done that is not the next one (a stir fired again
     while the recipe waits for a drop) does not count, so the recipe never runs ahead of
-    what was done. '' when the script has no (more) such manipulation: the executor's
-    affordance table picks."""
-    remaining = script_subverbs(script, records, held, target)
-    return remaining[0] if remaining else ""
-
-
-def script_subverbs(script: tuple, records, held: str, target: str) -> tuple:
-    """The recipe's manipulations of ``target`` with ``held`` not done yet, in order (the
-    walk of :func:`script_subverb`); () when none or nothing is held."""
+    what was done. () when the script has no (more) such manipulation or nothing is held."""
     if not held or not target:
         return ()
     planned = [s for h, t, s in script if h == held and t == target]
