@@ -260,6 +260,8 @@ class PrimitivePlanner:
         # (kinematics.reach_sphere): set-down spots beyond it are not tried.
         self.reach_centre_W, self.reach_radius_m, self.p_G_wrist = kinematics.reach_sphere(
             world.scene("").chain, "wrist")
+        # The sphere joint 7's origin keeps to for a set-down (SET_DOWN_REACH_MARGIN_M inside).
+        self.set_down_reach_m = self.reach_radius_m - SET_DOWN_REACH_MARGIN_M
 
     # --- public -------------------------------------------------------------------------------
     def plan(self, snapshot: WorldSnapshot, request: PrimitiveRequest):
@@ -767,10 +769,9 @@ class PrimitivePlanner:
         if nowhere."""
         v = self._wrist_in_object(snapshot)
         dz = self.table_z + SET_DOWN_LIFT_M + v[2] - self.reach_centre_W[2]
-        reach = self.reach_radius_m - SET_DOWN_REACH_MARGIN_M
-        if abs(dz) >= reach:
+        if abs(dz) >= self.set_down_reach_m:
             return None
-        radius = np.sqrt(reach**2 - dz**2) + np.hypot(v[0], v[1])
+        radius = np.sqrt(self.set_down_reach_m**2 - dz**2) + np.hypot(v[0], v[1])
         return self.reach_centre_W[:2], float(radius)
 
     def _within_reach(self, snapshot, grid_xy, yaw):
@@ -780,8 +781,8 @@ class PrimitivePlanner:
         v = geo.Rz(yaw) @ self._wrist_in_object(snapshot)
         p = np.column_stack([grid_xy, np.full(len(grid_xy), self.table_z + SET_DOWN_LIFT_M)])
         slack = np.linalg.norm(v) * SET_DOWN_TILT_RAD + 0.001
-        reach = self.reach_radius_m - SET_DOWN_REACH_MARGIN_M
-        return np.linalg.norm(p + v - self.reach_centre_W, axis=1) <= reach + slack
+        return (np.linalg.norm(p + v - self.reach_centre_W, axis=1)
+                <= self.set_down_reach_m + slack)
 
     def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
         """Free (spot (x, y), yaw) on the table within the arm's reach nearest the gaze point,
