@@ -252,8 +252,7 @@ class PrimitiveExecutor(LeafSystem):
         gaze point on the table is NaN (the eyes have not reached the table yet; refused, the
         pair would be spent and the set-down lost until its probability fell and rose
         again). With nothing held it is refused at once."""
-        if (modes.mode == Mode.ARMED and modes.candidate is not None and held
-                and modes.candidate == ("set_down", TABLE)
+        if (modes.mode == Mode.ARMED and held and modes.candidate == ("set_down", TABLE)
                 and not np.all(np.isfinite(np.asarray(self._gaze.Eval(context), dtype=float)))):
             return frozenset({modes.candidate})
         return frozenset()
@@ -282,7 +281,7 @@ class PrimitiveExecutor(LeafSystem):
                                               PrimitiveRequest(key[0], key[1], subverb)):
                 move = ("move", key[1])
                 p_move = out.get(move, 0.0)
-                out[move] = (p_move if math.isfinite(p_move) else 0.0) + out.pop(key)
+                out[move] = (p_move if math.isfinite(p_move) else 0.0) + out[key]
                 out[key] = 0.0
         return out
 
