@@ -441,3 +441,46 @@ def test_a_loaded_spoon_goes_into_the_mug_where_it_can_drop(planner, spoon_yaw_d
     drop = planner.plan(planned_outcome(planner.world, holding, move),
                         PrimitiveRequest("manipulate", "mug", "drop"))
     assert isinstance(drop, Plan) and drop.subverb == "drop", drop
+
+
+def _snapshot_from_json(path):
+    import json
+
+    from gaze_autonomy.autonomy.world import WorldSnapshot
+
+    d = json.loads(path.read_text())
+    return WorldSnapshot(
+        q=np.array(d["q"]), held=d["held"], X_GO=np.array(d["X_GO"]),
+        gripper_width_m=d["gripper_width_m"],
+        object_poses_W={k: np.array(v) for k, v in d["object_poses_W"].items()})
+
+
+def test_a_lid_goes_over_its_seat_where_its_seating_can_be_followed(cap_lifted):
+    """The closed loop's cleaning sponge carried the cap over the bottle with the elbow at its
+    limit (joint 4 at -2.56 of ±2.57 rad, tests/data/cleaning_sponge_cap_over_bottle.json).
+    The insert's sixth IK point could only be reached on another branch (joint 1 turning
+    4.4 rad between points 5 mm apart); the line is refused as such, not followed into the
+    bottle ("the path passes 68.9 mm into something"), and the move over the seat takes a goal
+    from which the insert and the screw can be followed."""
+    from pathlib import Path
+
+    from gaze_autonomy.autonomy.primitives import CHAIN_MAX_STEP_RAD
+
+    planner, _ = cap_lifted
+    stuck = _snapshot_from_json(Path(__file__).parent / "data"
+                                / "cleaning_sponge_cap_over_bottle.json")
+    insert = planner.plan(stuck, PrimitiveRequest("manipulate", "spray_bottle", "insert"))
+    assert isinstance(insert, Refusal) and "another branch" in insert.reason, insert
+    move = planner.plan(stuck, PrimitiveRequest("move", "spray_bottle"))
+    assert isinstance(move, Plan), move.reason
+    over = planned_outcome(planner.world, stuck, move)
+    assert abs(over.q[3]) < 2.4  # the elbow off its limit
+    for subverb in ("insert", "screw"):
+        plan = planner.plan(over, PrimitiveRequest("manipulate", "spray_bottle", subverb))
+        assert isinstance(plan, Plan) and plan.subverb == subverb, plan
+        for stage in plan.stages:
+            if stage.trajectory is not None:
+                _, q, _, _ = stage.trajectory.sample(0.01)  # a 3 cm lowering, a 40° twist
+                assert np.abs(q - q[0]).max() < CHAIN_MAX_STEP_RAD, stage.label
+        over = planned_outcome(planner.world, over, plan)
+    assert planner._seated(over, "spray_bottle_cap", "spray_bottle")

@@ -83,6 +83,11 @@ PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is 
 # (at the planner's fastest joint, 0.44 rad/s, every 34 ms; the tool moves <= ~12 mm), from
 # samples this far apart in time.
 PATH_CHECK_STEP_RAD = 0.015
+# The most any joint may turn between consecutive IK points of a line (points 5 mm - 5 cm or
+# ≤ 15° apart): the three scenarios' dry runs turn a joint at most 0.66 rad between points;
+# a point solved from another seed on another branch jumped 3.5-7.2 rad (the spray bottle's
+# reach, the cap's insert), a swing of the whole arm between two points of a straight line.
+CHAIN_MAX_STEP_RAD = 1.0
 PATH_SAMPLE_S = 0.02
 # Arm links (not the hand) keep this from everything along a path: the safety monitor's 1 mm
 # and a margin for the tracking error between the planned and the measured arm.
@@ -327,10 +332,19 @@ class PrimitivePlanner:
         return result
 
     def _ik_chain(self, scene, goals, q_start):
-        qs, q_prev = [], q_start
+        """IK of each goal of a line, each seeded by the last solution; refused where a
+        point can only be reached on another branch (``CHAIN_MAX_STEP_RAD``)."""
+        qs, q_prev = [], np.asarray(q_start, dtype=float)
         for goal in goals:
-            q_prev = self._ik(scene, goal, q_prev, q_start).q
-            qs.append(q_prev)
+            q = self._ik(scene, goal, q_prev, q_start).q
+            step = np.abs(q - q_prev)
+            if np.max(step) > CHAIN_MAX_STEP_RAD:
+                j = int(np.argmax(step))
+                raise _Refuse(f"the line cannot be followed: at '{goal.name}' joint {j + 1} "
+                              f"turns {step[j]:.2f} rad from the point before (> "
+                              f"{CHAIN_MAX_STEP_RAD} rad: another branch)")
+            q_prev = q
+            qs.append(q)
         return qs
 
     def _pose_goals(self, name, frame, poses, min_distance_m, ignore=(), tol_m=0.002,
@@ -611,6 +625,14 @@ class PrimitivePlanner:
             if (goal_kind == "spoon_into" and snapshot.held_load
                     and not self._drop_reachable(scene, held, target, X_goal, end.q)):
                 reasons.append(f"the drop's roll cannot be reached from the goal at yaw "
+                               f"{np.rad2deg(geo.yaw_rad(X_goal)):.0f} deg")
+                continue
+            # A lid above its seat goes on next: a goal from which its lowering (and twist)
+            # cannot be followed is no goal (the spray bottle's cap carried over the bottle
+            # with the elbow at its limit, -2.56 of ±2.57 rad: the insert was refused twice).
+            if goal_kind == "above_seat" and not self._seating_reachable(
+                    scene, snapshot, held, target, X_goal, end.q):
+                reasons.append(f"the seating cannot be followed from the goal at yaw "
                                f"{np.rad2deg(geo.yaw_rad(X_goal)):.0f} deg")
                 continue
             post = PostCondition("held_at", held, target, {"X_WO": X_goal})
@@ -1187,13 +1209,9 @@ class PrimitivePlanner:
                           release=True, lower=True, label="close"):
         """Twist the lid above its seat, lower it straight on (tight IK tolerances), release
         it where it sits and retreat. ``lower=False`` twists in place (screw)."""
-        X_WL = scene.X_WO(held, snapshot.q)
         ignore = ((held, target),)
-        poses = self._twist_poses(X_WL, twist) if twist else []
-        if lower:
-            X_from = poses[-1] if poses else X_WL
-            poses += geo.interpolate_poses(
-                X_from, self._seat_pose(snapshot, held, target, X_from), 0.005)
+        poses = self._close_poses(snapshot, held, target, scene.X_WO(held, snapshot.q), twist,
+                                  lower)
         trajectory, clearance = self._held_path(
             scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
             tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD)
@@ -1206,6 +1224,42 @@ class PrimitivePlanner:
                                 GRIPPER_STROKE_M))
         post = PostCondition("seated", held, target, {"released": release})
         return stages, post, clearance
+
+    def _close_poses(self, snapshot, held, target, X_WL, twist, lower):
+        """The held lid's poses from X_WL: twisted by ``twist`` above its seat, then (``lower``)
+        lowered straight onto it."""
+        poses = self._twist_poses(X_WL, twist) if twist else []
+        if lower:
+            X_from = poses[-1] if poses else X_WL
+            poses += geo.interpolate_poses(
+                X_from, self._seat_pose(snapshot, held, target, X_from), 0.005)
+        return poses
+
+    def _seating_poses(self, snapshot, held, target, X_WL):
+        """What seating the lid held at X_WL above its container asks of the arm: the close's
+        twist and lowering, or the insert's lowering and then the screw's twist on the seat
+        (whichever the affordance table does with an unseated lid), as poses of the lid."""
+        names = [r.name for r in self.affordances.subverbs(held, target)
+                 if r.when == "held_unseated"]
+        if "close" in names:
+            return self._close_poses(snapshot, held, target, X_WL, TWIST_RAD, True)
+        poses = self._close_poses(snapshot, held, target, X_WL, 0.0, True)
+        if "insert" in names and poses:
+            poses += self._twist_poses(poses[-1], -UNSCREW_RAD)
+        return poses
+
+    def _seating_reachable(self, scene, snapshot, held, target, X_WL, q):
+        """Whether the arm at ``q``, holding the lid at X_WL above its seat, can follow the
+        seating (``_seating_poses``: IK of each pose, each seeded by the last, as the close or
+        insert will; the manipulation itself plans the motion)."""
+        poses = self._seating_poses(snapshot, held, target, X_WL)
+        try:
+            self._ik_chain(scene, self._pose_goals(
+                "seating", held, poses, 0.0, ((held, target),), SEATED_IK_TOL_M,
+                SEATED_IK_TOL_RAD), q)
+        except _Refuse:
+            return False
+        return True
 
     def _manipulate_insert(self, scene, snapshot, start, held, target):
         return self._manipulate_close(scene, snapshot, start, held, target, twist=0.0,
