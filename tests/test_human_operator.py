@@ -765,3 +765,56 @@ def test_a_pour_from_a_bottle_held_above_the_mug_is_seen():
     tilt = np.deg2rad(75.0) * np.concatenate(
         [np.linspace(0, 1, 150), np.ones(48), np.linspace(1, 0, 150), np.zeros(30)])
     assert _first_seen_done(pour, [tilted(a) for a in tilt], names) is not None
+
+
+def test_the_held_pitcher_taken_away_from_the_mug_is_wrong_when_a_pour_is_meant():
+    """Holding the pitcher, the person wants to pour into the mug; the arm set it down on the
+    table instead (the closed loop's powdered drink, recogniser, 43726b7: the set-down ran
+    5 s to its end unvetoed, since only its last lowering beside the mug was seen as wrong).
+    Carried away from the mug, it is wrong as soon as it is RECEDE_M farther than it has
+    been; carried to the mug, stirred about inside it, or at rest away from it, it is not."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import (
+        RECEDE_M,
+        WorldView,
+        carried_off,
+        target_distance_m,
+    )
+
+    names = ("pitcher", "mug")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    p_mug = np.array([0.22, -0.2, 0.75])
+
+    def view(t, p_pitcher):
+        return WorldView(t, names, np.vstack([p_pitcher, p_mug]), q,
+                         np.asarray(p_pitcher) + [0, 0, 0.15], q[0], held=0)
+
+    pour = Primitive(verb="manipulate", target="mug", held="pitcher", subverb="pour")
+
+    def first_wrong(path):
+        nearest, before = np.nan, None
+        for k, p in enumerate(path):
+            v = view(k * DT, p)
+            d = target_distance_m(pour, v)
+            nearest = d if nearest != nearest else min(nearest, d)
+            if carried_off(pour, v, before, nearest):
+                return k
+            before = v
+        return None
+
+    start = np.array([0.5, 0.1, 0.80])
+    s = np.linspace(0.0, 1.0, 120)[:, None]
+    away = start + s * np.array([0.2, 0.15, 0.0])  # 25 cm in 2 s, away from the mug
+    k = first_wrong(away)
+    assert k is not None
+    moved = np.linalg.norm(away[k] - start)
+    assert RECEDE_M < moved < RECEDE_M + 0.03
+    toward = start + s * (p_mug + [0.15, 0.0, 0.25] - start)
+    assert first_wrong(toward) is None
+    circle = [p_mug + [0.09, 0.0, 0.2] + 0.02 * np.array([np.cos(a), np.sin(a), 0.0])
+              for a in np.linspace(0, 4 * np.pi, 120)]
+    assert first_wrong(circle) is None
+    assert first_wrong([away[-1]] * 30) is None  # at rest, away from the mug
+    # Nothing intended for the mug: a set-down may take it anywhere.
+    set_down = Primitive(verb="set_down", target="table", held="pitcher")
+    assert np.isnan(target_distance_m(set_down, view(0.0, start)))

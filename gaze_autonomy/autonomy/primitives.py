@@ -90,8 +90,11 @@ PATH_CHECK_STEP_RAD = 0.015
 CHAIN_MAX_STEP_RAD = 1.0
 PATH_SAMPLE_S = 0.02
 # Arm links (not the hand) keep this from everything along a path: the safety monitor's 1 mm
-# and a margin for the tracking error between the planned and the measured arm.
-ARM_LINK_CLEARANCE_M = 0.003
+# and a margin for the tracking error between the planned and the measured arm. 3 mm was too
+# little: reaching for the cap lying on the table, the station's arm lagged its command by
+# 2.2 mm toward the table and a link came 0.8 mm from it (a violation; 43726b7, recogniser,
+# cleaning sponge). The three scripts' dry runs plan every primitive with 6 mm.
+ARM_LINK_CLEARANCE_M = 0.006
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
 # IK clearance of the set-down pose (the held object may touch the table).
 SET_DOWN_GOAL_CLEARANCE_M = 0.001

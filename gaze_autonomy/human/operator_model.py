@@ -97,7 +97,9 @@ from gaze_autonomy.human.workspace import Workspace, frame_pose
 from gaze_autonomy.human.world_view import (
     Progress,
     WorldView,
+    carried_off,
     primitive_done,
+    target_distance_m,
     wrong_action,
 )
 from gaze_autonomy.recording.types import VERBS
@@ -302,6 +304,10 @@ class OperatorState:
     first_view: WorldView | None = None
     previous_view: WorldView | None = None
     wrong_since_s: float = math.nan
+    # The nearest the held object came to the intent's target during the intent (m) and the
+    # intent it is for (world_view.carried_off).
+    nearest_key: tuple = ()
+    nearest_m: float = math.nan
     veto_at_s: float = math.nan
     veto_until_s: float = -1.0
     veto_quiet_until_s: float = -1.0
@@ -482,6 +488,12 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
     reaction = setup.traits.reaction_s
     # Veto: a wrong action seen for EVIDENCE_S, answered after the reaction time.
     wrong = wrong_action(prim, view, state.previous_view) if state.previous_view else False
+    d = target_distance_m(prim, view)
+    if state.nearest_key != state.intent_key:
+        state.nearest_key, state.nearest_m = state.intent_key, math.nan
+    if d == d:
+        state.nearest_m = d if state.nearest_m != state.nearest_m else min(state.nearest_m, d)
+    wrong = wrong or carried_off(prim, view, state.previous_view, state.nearest_m)
     if wrong and t_s >= state.veto_quiet_until_s:
         if math.isnan(state.wrong_since_s):
             state.wrong_since_s = t_s

@@ -578,6 +578,45 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
     return False
 
 
+# Carried this much farther from the intended target than it has been during the intent (m),
+# and outside both footprints and BESIDE_M: a person sees the object taken elsewhere.
+RECEDE_M = 0.05
+
+
+def target_distance_m(prim: Primitive | None, view: WorldView) -> float:
+    """Horizontal distance (m) from the held object's business point (a spoon's bowl, a
+    container's spout) to the axis of the intended move's or manipulation's target, for
+    targets the held object goes into or over (those with contents or a lid seat); NaN where
+    the intent carries nothing there (a reach, a set-down, another object held, a spray
+    aimed at the sponge from a distance)."""
+    if prim is None or prim.verb not in ("move", "manipulate") or prim.target == "table":
+        return math.nan
+    if not {"contents", "lid_seat"} & set(_spec(prim.target).frames):
+        return math.nan
+    held = view.held_name
+    if not held or held != prim.held or prim.target not in view.names:
+        return math.nan
+    return _axis_distance_m(view, view.point(held, _business_local(held)), prim.target)
+
+
+def carried_off(prim: Primitive | None, view: WorldView, previous: WorldView | None,
+                nearest_m: float) -> bool:
+    """Whether the held object is being taken away from the intended target: moving away
+    from it, ``RECEDE_M`` farther than the nearest it came during this intent (``nearest_m``,
+    the least ``target_distance_m`` seen), and beside neither footprint. A move's straight
+    carry only closes in; stirring or scooping stays within the target's footprint; a
+    set-down (or a carry to another object) instead of the intended pour takes it off, and is
+    seen long before it is lowered onto the table. An object at rest away from the target
+    is no action to veto."""
+    if previous is None:
+        return False
+    d, d_before = target_distance_m(prim, view), target_distance_m(prim, previous)
+    if not (d == d and d_before == d_before and nearest_m == nearest_m):
+        return False
+    beside = footprint_m(prim.target) + footprint_m(prim.held) + BESIDE_M
+    return bool(d - d_before > APPROACH_STEP_M and d - nearest_m > RECEDE_M and d > beside)
+
+
 def _table_z(view: WorldView, held: str) -> float:
     """The table height seen as the lowest base of the other objects."""
     return float(min(view.p_WO[i][2] for i in range(len(view.names)) if view.names[i] != held))
