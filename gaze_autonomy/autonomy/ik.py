@@ -157,13 +157,18 @@ def solve_ik(scene, goal: IkGoal, seeds_q, snopt: bool = True) -> IkResult:
                 q_try[arm] = nearest_turn(q_try[arm], seeds[0], lower, upper)
                 plant.SetPositions(ctx, q_try)
                 clearance, arm_clearance = scene.clearances_m()
-                if snopt and goal.min_distance_m > 0 and clearance < goal.min_distance_m:
+                # A pose missed without the clearance constraint is not reached with it: the
+                # constrained solves (1.5-2.3 s each for an unreachable orientation, against
+                # ~10 ms for a reachable one) are kept for solutions that only lack clearance.
+                posed = max(_measure(scene, goal).values(), default=-1.0) <= 1e-6
+                if (snopt and posed and goal.min_distance_m > 0
+                        and clearance < goal.min_distance_m):
                     with scene.drake_filtered():
                         q_try = _solve_constrained(scene, goal, q_all, arm, q_try[arm],
                                                    goal.min_distance_m)
                     plant.SetPositions(ctx, q_try)
                     clearance, arm_clearance = scene.clearances_m()
-                if snopt and arm_clearance < goal.arm_link_min_distance_m:
+                if snopt and posed and arm_clearance < goal.arm_link_min_distance_m:
                     # The arm's links alone pushed away (the hand may have to be closer), a
                     # little farther than needed: the path between the goals keeps it too.
                     with scene.drake_filtered(arm_links_only=True):
