@@ -89,15 +89,14 @@ PATH_CHECK_STEP_RAD = 0.015
 # reach, the cap's insert), a swing of the whole arm between two points of a straight line.
 CHAIN_MAX_STEP_RAD = 1.0
 PATH_SAMPLE_S = 0.02
-# Arm links (not the hand) keep this from everything at IK's goals, and PATH_ARM_LINK_...
-# along the path between them: the safety monitor's 1 mm and a margin for the tracking error
-# between the planned and the measured arm. 3 mm for both was too little: reaching for the
-# cap lying on the table, the station's arm lagged its command by 2.2 mm toward the table and
-# a link came 0.8 mm from it (a violation; 43726b7, recogniser, cleaning sponge). The three
-# scripts' dry runs plan every primitive with 6 mm for both; a screw right after the insert
-# passed 5.8 mm from the bottle between its goals.
-ARM_LINK_CLEARANCE_M = 0.006
-PATH_ARM_LINK_CLEARANCE_M = 0.004
+# Arm links (not the hand) keep this from everything, at IK's goals and along the path
+# between them: the safety monitor's 1 mm and a margin for the tracking error between the
+# planned and the measured arm. 3 mm was too little: reaching for the cap lying on the table,
+# the station's arm lagged its command by 2.2 mm toward the table and a link came 0.8 mm from
+# it (a violation; 43726b7, recogniser, cleaning sponge). 6 mm was too much: the closed loop's
+# grasp of the spray bottle after the cap's set-down missed its orientation by 0.7 mrad (the
+# links pushed 8 mm off), and a screw right after an insert passed 5.8 mm from the bottle.
+ARM_LINK_CLEARANCE_M = 0.004
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
 # IK clearance of the set-down pose (the held object may touch the table).
 SET_DOWN_GOAL_CLEARANCE_M = 0.001
@@ -399,21 +398,21 @@ class PrimitivePlanner:
 
     def _path_clearance(self, scene, trajectory, waypoints, ignore=()):
         """The path's clearance: signed distance at its waypoints, and minus the deepest
-        penetration found along it; arm links closer than ``PATH_ARM_LINK_CLEARANCE_M`` to
+        penetration found along it; arm links closer than ``ARM_LINK_CLEARANCE_M`` to
         anything refuse it. One distance query per check point (``path_check_points``)."""
         q = path_check_points(trajectory)
         # The pairs in contact on purpose filtered in SceneGraph itself for the whole path
         # (≈ 1 ms to apply and remove): dropped only from the results, a spoon rolled in a mug
         # made every query measure its box pairs with the mug's.
         with scene.ignoring(ignore), scene.drake_filtered():
-            found = np.array([scene.clearances_m(qk, PATH_ARM_LINK_CLEARANCE_M) for qk in q])
+            found = np.array([scene.clearances_m(qk, ARM_LINK_CLEARANCE_M) for qk in q])
             depth = -float(np.min(found[:, 0]))
             if depth > 0.0:
                 return -depth
             arm = float(np.min(found[:, 1]))
-            if arm < PATH_ARM_LINK_CLEARANCE_M:
+            if arm < ARM_LINK_CLEARANCE_M:
                 raise _Refuse(f"an arm link passes {arm * 1e3:.1f} mm from something (the "
-                              f"links keep {PATH_ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
+                              f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
             return min(self._waypoint_clearance(scene, qk, ignore) for qk in waypoints)
 
     def _clearance_key(self, scene, q, ignore):
