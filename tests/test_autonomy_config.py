@@ -25,6 +25,8 @@ def test_the_shipped_config_and_table_load():
     ("threshold: 1.5\n", "threshold is 1.5; expected in"),
     ("threshold: 0.5\nhysteresis: 0.6\n", "hysteresis is 0.6"),
     ("period_s: 0\n", "period_s is 0"),
+    ("confirm_after_vetoes: -1\n", "confirm_after_vetoes is -1; expected an integer"),
+    ("confirm_window_s: -2\n", "confirm_window_s is -2"),
 ])
 def test_a_bad_executor_config_names_the_key(tmp_path, text, match):
     path = tmp_path / "executor.yaml"

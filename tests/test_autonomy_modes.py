@@ -218,3 +218,36 @@ def test_a_pair_that_cannot_be_planned_yet_waits_armed():
     assert set_down not in waiting[-1].spent
     then = run(steady(set_down, 1.0, 0.6, 0.65), state=waiting[-1])
     assert then[0].mode == Mode.PLANNING and then[0].active == set_down
+
+
+def test_two_vetoes_escalate_to_confirm_until_the_window_passes_without_one():
+    """The implicit interface asks "this one?" once it has been wrong twice: after
+    confirm_after_vetoes vetoes within confirm_window_s an armed pair waits for the confirm
+    (no motion without it), and after a window without vetoes it fires at once again."""
+    from gaze_autonomy.autonomy.modes import needs_confirm
+
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15,
+                            confirm_after_vetoes=2, confirm_window_s=5.0)
+    state = ModeState()
+    for k, t in enumerate((1.0, 3.0)):  # two wrong primitives, each vetoed while executing
+        state = ModeState(mode=Mode.EXECUTING, active=REACH_MUG,
+                          veto_times_s=state.veto_times_s, confirm_until_s=state.confirm_until_s)
+        (state,) = run([(t, {REACH_MUG: 0.9}, {"veto": True})], config, state=state)
+        assert state.mode == Mode.ABORTED
+        assert needs_confirm(state, t + 0.01, config) == (k == 1)
+    # Armed, the next pair now waits for the confirm...
+    states = run(steady(REACH_SPOON, 0.9, 3.01, 4.0), config, state=state)
+    assert Mode.ARMED in modes(states) and Mode.PLANNING not in modes(states)
+    (confirmed,) = run([(4.0, {REACH_SPOON: 0.9}, {"confirm": True})], config, state=states[-1])
+    assert confirmed.mode == Mode.PLANNING and confirmed.active == REACH_SPOON
+    # ... and five seconds after the last veto a pair fires without one.
+    later = ModeState(veto_times_s=state.veto_times_s, confirm_until_s=state.confirm_until_s)
+    states = run(steady(("reach", "pitcher"), 0.9, 8.1, 8.5), config, state=later)
+    assert Mode.PLANNING in modes(states)
+    # One veto alone does not escalate; none at all with confirm_after_vetoes 0.
+    (one,) = run([(1.0, {REACH_MUG: 0.9}, {"veto": True})], config,
+                 state=ModeState(mode=Mode.EXECUTING, active=REACH_MUG))
+    assert not needs_confirm(one, 1.01, config)
+    (off,) = run([(1.0, {REACH_MUG: 0.9}, {"veto": True})], CONFIG, state=ModeState(
+        mode=Mode.EXECUTING, active=REACH_MUG, veto_times_s=(0.5,)))
+    assert not needs_confirm(off, 1.01, CONFIG)

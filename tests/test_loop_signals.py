@@ -199,3 +199,19 @@ def test_the_recipe_subverb_system_gives_the_remaining_ones_or_none():
     assert subverb_hint_for(hint, "table") == ""
     assert subverb_hint_for("stir", "mug") == "stir"  # a plain hint is for any target
     assert subverb("", []) == ""
+
+
+def test_the_proposal_shows_only_a_pair_that_waits_for_the_confirm():
+    """PrimitiveProposal: the armed pair while the executor waits for the operator's confirm;
+    nothing (NaN) otherwise, so a primitive done or running is not shown to be confirmed."""
+    from gaze_autonomy.loop.systems import PrimitiveProposal
+
+    system = PrimitiveProposal(STATION)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("current_primitive").FixValue(context, "reach mug")
+    awaiting = system.GetInputPort("awaiting_confirm")
+    awaiting.FixValue(context, [1.0])
+    assert system.GetOutputPort("proposal").Eval(context).tolist() == [
+        float(VERBS.index("reach")), float(STATION.index("mug"))]
+    awaiting.FixValue(context, [0.0])
+    assert np.isnan(system.GetOutputPort("proposal").Eval(context)).all()

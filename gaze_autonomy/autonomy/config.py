@@ -32,6 +32,11 @@ class ExecutorConfig:
     dwell_s: float = 0.25
     hysteresis: float = 0.15
     confirm_required: bool = False
+    # Escalation to confirm: after this many vetoes within ``confirm_window_s`` (0: never),
+    # armed pairs wait for the operator's confirm until ``confirm_window_s`` has passed
+    # without a veto (the implicit interface asks "this one?" once it has been wrong twice).
+    confirm_after_vetoes: int = 0
+    confirm_window_s: float = 30.0
     period_s: float = 0.01
     allow_retarget: bool = True
     # After a veto the vetoed pair counts as 0 and the others are renormalised
@@ -154,7 +159,10 @@ def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -
         fail("threshold", f"is {config.threshold}; expected in (0, 1]")
     if not 0.0 <= config.hysteresis < config.threshold:
         fail("hysteresis", f"is {config.hysteresis}; expected in [0, threshold)")
-    for key in ("dwell_s", "veto_release_s"):
+    if not isinstance(config.confirm_after_vetoes, int) or config.confirm_after_vetoes < 0:
+        fail("confirm_after_vetoes", f"is {config.confirm_after_vetoes!r}; expected an integer "
+             ">= 0 (0: never)")
+    for key in ("dwell_s", "veto_release_s", "confirm_window_s"):
         if getattr(config, key) < 0:
             fail(key, f"is {getattr(config, key)}; expected >= 0")
     if not 0.0 < config.joint_velocity_fraction <= 1.0:

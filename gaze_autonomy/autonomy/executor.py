@@ -16,7 +16,7 @@ from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.autonomy import postconditions
 from gaze_autonomy.autonomy.config import ExecutorConfig
-from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
+from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance, needs_confirm
 from gaze_autonomy.autonomy.primitives import (
     TABLE,
     Plan,
@@ -172,8 +172,10 @@ class PrimitiveExecutor(LeafSystem):
     Output ports:
       - ``arm_desired_state`` (14), ``gripper_command`` (1), ``grasp_command`` (1): to the
         station (or through a safety monitor).
-      - ``mode`` (1): the ``Mode`` value; ``current_primitive`` (abstract str: the armed
-        pair while armed, then the one planned or executed);
+      - ``mode`` (1): the ``Mode`` value; ``awaiting_confirm`` (1): 1 while an armed pair
+        waits for the operator's confirm (confirm mode, or an escalation after vetoes);
+        ``current_primitive`` (abstract str: the armed pair while armed, then the one
+        planned or executed);
         ``last_refusal`` (abstract str); ``records`` (abstract tuple of PrimitiveRecord).
     """
 
@@ -218,6 +220,9 @@ class PrimitiveExecutor(LeafSystem):
                                      {self.abstract_state_ticket(self._state_index)})
         self.DeclareVectorOutputPort("mode", 1, self._calc_mode,
                                      {self.abstract_state_ticket(self._state_index)})
+        self.DeclareVectorOutputPort("awaiting_confirm", 1, self._calc_awaiting,
+                                     {self.time_ticket(), self.abstract_state_ticket(
+                                         self._state_index)})
         self.DeclareAbstractOutputPort("current_primitive", lambda: AbstractValue.Make(""),
                                        self._calc_primitive,
                                        {self.abstract_state_ticket(self._state_index)})
@@ -415,6 +420,12 @@ class PrimitiveExecutor(LeafSystem):
 
     def _calc_mode(self, context, output):
         output.SetFromVector([float(self._state(context).modes.mode.value)])
+
+    def _calc_awaiting(self, context, output):
+        modes = self._state(context).modes
+        waiting = modes.mode == Mode.ARMED and needs_confirm(modes, context.get_time(),
+                                                            self._config)
+        output.SetFromVector([float(waiting)])
 
     def _calc_primitive(self, context, output):
         state = self._state(context)

@@ -21,6 +21,11 @@ With ``allowable_only`` the pairs the world rules out (``ModeInputs.disallowed``
 gripper holds and the affordance table say cannot be done now) count as 0 and the rest are
 renormalised the same way, before anything else: the trigger sees P(pair | allowable).
 
+With ``confirm_after_vetoes`` = n > 0 the machine escalates to confirm mode on its own: after
+n vetoes within ``confirm_window_s`` an armed pair waits for the operator's confirm (and no
+reach is retargeted) until ``confirm_window_s`` has passed since the last veto
+(:func:`needs_confirm`). Vetoes count only where they act (armed, planning, executing).
+
 An armed pair the executor cannot plan yet (``ModeInputs.waiting``: a set-down before any
 gaze point on the table) stays armed until it can, instead of being refused and spent.
 
@@ -64,6 +69,10 @@ class ModeState:
     vetoed_below_since: tuple = ()
     retarget: bool = False
     reason: str = ""
+    # Times (s) of the vetoes within the last confirm_window_s, and until when armed pairs
+    # wait for a confirm after confirm_after_vetoes of them (escalation; -inf: not now).
+    veto_times_s: tuple = ()
+    confirm_until_s: float = -math.inf
 
 
 @dataclass(frozen=True)
@@ -103,6 +112,24 @@ def given_not(p: dict, vetoed) -> dict:
     if rest <= 1e-9:
         return {k: 0.0 for k in p}
     return {k: (0.0 if k in vetoed else min(1.0, v / rest)) for k, v in p.items()}
+
+
+def needs_confirm(state: ModeState, t_s: float, config: ExecutorConfig) -> bool:
+    """Whether an armed pair waits for the operator's confirm now: always in confirm mode,
+    else while an escalation after repeated vetoes lasts."""
+    return config.confirm_required or t_s < state.confirm_until_s
+
+
+def _with_veto(state: ModeState, t_s: float, config: ExecutorConfig) -> ModeState:
+    """``state`` with a veto at ``t_s`` counted (and the escalation to confirm started or
+    prolonged when it is the n-th within the window)."""
+    if config.confirm_after_vetoes <= 0:
+        return state
+    times = tuple(v for v in state.veto_times_s if t_s - v < config.confirm_window_s) + (t_s,)
+    until = state.confirm_until_s
+    if len(times) >= config.confirm_after_vetoes or t_s < until:
+        until = t_s + config.confirm_window_s
+    return replace(state, veto_times_s=times, confirm_until_s=until)
 
 
 def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig,
@@ -146,8 +173,9 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
     if mode in (Mode.PLANNING, Mode.EXECUTING) and (inputs.stop or inputs.veto):
         why = "stop" if inputs.stop else "veto"
         vetoed = state.vetoed | ({state.active} if inputs.veto and state.active else set())
-        return replace(state, mode=Mode.ABORTED, reason=f"{why} pressed", retarget=False,
-                       candidate=None, vetoed=frozenset(vetoed))
+        aborted = replace(state, mode=Mode.ABORTED, reason=f"{why} pressed", retarget=False,
+                          candidate=None, vetoed=frozenset(vetoed))
+        return _with_veto(aborted, t, config) if inputs.veto else aborted
 
     if mode == Mode.PLANNING:
         if inputs.plan_ok is None:
@@ -165,7 +193,8 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         new = tracked.candidate
         # In confirm mode nothing moves unconfirmed: no retarget (the operator is shown the
         # running pair, not the new one, and would have to veto and confirm instead).
-        if (config.allow_retarget and not config.confirm_required and inputs.retargetable
+        if (config.allow_retarget and not needs_confirm(state, t, config)
+                and inputs.retargetable
                 and new is not None
                 and state.active is not None and state.active[0] == "reach" == new[0]
                 and new != state.active
@@ -180,12 +209,13 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
             dropped = {state.candidate} if state.candidate else set()
             spent = tracked.spent | dropped
             vetoed = tracked.vetoed | (dropped if inputs.veto else set())
-            return replace(tracked, mode=Mode.IDLE, candidate=None, spent=frozenset(spent),
+            idle = replace(tracked, mode=Mode.IDLE, candidate=None, spent=frozenset(spent),
                            vetoed=frozenset(vetoed),
                            reason="veto pressed" if inputs.veto else "stop pressed")
+            return _with_veto(idle, t, config) if inputs.veto else idle
         if tracked.candidate != state.candidate:
             return replace(tracked, mode=Mode.IDLE)
-        if config.confirm_required and not inputs.confirm:
+        if needs_confirm(state, t, config) and not inputs.confirm:
             return tracked
         if state.candidate in inputs.waiting:
             return tracked

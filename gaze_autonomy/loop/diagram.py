@@ -273,10 +273,12 @@ def _add_executor(builder, parts: LoopParts, config, safety_config) -> None:
     builder.Connect(parts.gaze_point.GetOutputPort("gaze_point"),
                     executor.GetInputPort("gaze_point"))
     builder.Connect(op.GetOutputPort("buttons"), executor.GetInputPort("buttons"))
-    if config.confirm_required:
+    if config.confirm_required or config.confirm_after_vetoes > 0:
         proposal = builder.AddNamedSystem("proposal", PrimitiveProposal(handles.object_names))
         builder.Connect(executor.GetOutputPort("current_primitive"),
                         proposal.GetInputPort("current_primitive"))
+        builder.Connect(executor.GetOutputPort("awaiting_confirm"),
+                        proposal.GetInputPort("awaiting_confirm"))
         builder.Connect(proposal.GetOutputPort("proposal"), op.GetInputPort("proposal"))
     # A trigger that reads the executor's records (the dwell trigger: is the held object at
     # the target already?) gets them here: the executor is added after the trigger.

@@ -215,10 +215,12 @@ class TableGazePoint(LeafSystem):
 
 
 class PrimitiveProposal(LeafSystem):
-    """What the interface shows it is about to do, for the operator's confirm mode.
+    """What the interface shows it is about to do and waits for the operator's confirm on
+    (confirm mode, or an escalation after vetoes): nothing (NaN) while nothing waits.
 
     Input ports:
         current_primitive (abstract str): the executor's.
+        awaiting_confirm (1): the executor's (> 0.5 while an armed pair waits).
     Output ports:
         proposal (2): [verb index, target column] (:func:`signals.proposal_from_primitive`).
     """
@@ -227,8 +229,13 @@ class PrimitiveProposal(LeafSystem):
         super().__init__()
         self._names = tuple(object_names)
         self._text = self.DeclareAbstractInputPort("current_primitive", AbstractValue.Make(""))
-        self.DeclareVectorOutputPort("proposal", 2, self._calc_proposal, {self._text.ticket()})
+        self._awaiting = self.DeclareVectorInputPort("awaiting_confirm", 1)
+        self.DeclareVectorOutputPort("proposal", 2, self._calc_proposal,
+                                     {self._text.ticket(), self._awaiting.ticket()})
 
     def _calc_proposal(self, context, output):
+        if not self._awaiting.Eval(context)[0] > 0.5:
+            output.SetFromVector(np.full(2, np.nan))
+            return
         output.SetFromVector(signals.proposal_from_primitive(self._text.Eval(context),
                                                              self._names))

@@ -15,6 +15,12 @@ dwell_s: 0.25
 hysteresis: 0.15
 # Whether an armed pair waits for the operator's confirm button before it is planned.
 confirm_required: false
+# Escalation to confirm: after this many vetoes within confirm_window_s (0: never), armed pairs
+# wait for the operator's confirm (and no reach is retargeted) until confirm_window_s has passed
+# without a veto: the implicit interface asks "this one?" once it has been wrong twice.
+# docs/studies/loop_trigger/executor_escalate.yaml turns it on (2 vetoes, 30 s).
+confirm_after_vetoes: 0
+confirm_window_s: 30.0
 # The executor's periodic update (s): a veto or stop acts within one period.
 period_s: 0.01
 # A reach may be retargeted while it is still in its approach transit.
