@@ -484,3 +484,32 @@ def test_a_lid_goes_over_its_seat_where_its_seating_can_be_followed(cap_lifted):
                 assert np.abs(q - q[0]).max() < CHAIN_MAX_STEP_RAD, stage.label
         over = planned_outcome(planner.world, over, plan)
     assert planner._seated(over, "spray_bottle_cap", "spray_bottle")
+
+
+def test_a_line_is_refused_where_a_point_jumps_branch_but_an_empty_wrist_may_unwind(
+        planner, monkeypatch):
+    """_ik_chain on scripted IK answers: a point 4.4 rad from the one before on joint 1 (the
+    cap's insert solved from the home seed) refuses the line; joint 7 (continuous, ±2π) at the
+    end of its range turning 5.87 rad, a whole turn less 0.41 rad, is an unwinding an empty
+    gripper may do in a transit (the closed loop's reach of the spray bottle), not holding."""
+    from types import SimpleNamespace
+
+    from gaze_autonomy.autonomy.primitives import _Refuse
+
+    def chain(steps, held):
+        qs = iter(np.cumsum(np.vstack([np.zeros(7), *steps]), axis=0)[1:])
+        monkeypatch.setattr(planner, "_ik", lambda *a, **k: SimpleNamespace(q=next(qs)))
+        goals = [SimpleNamespace(name=f"line {k}") for k in range(len(steps))]
+        return planner._ik_chain(SimpleNamespace(held=held), goals, np.zeros(7))
+
+    small = np.full(7, 0.05)
+    jump = np.array([4.4, 0, 0, 0, 0, 0, 0])
+    unwind = np.array([0, 0, 0, 0, 0, 0, -5.87])
+    assert len(chain([small, small], "")) == 2
+    with pytest.raises(_Refuse, match="joint 1 turns 4.40 rad"):
+        chain([small, jump], "")
+    assert len(chain([small, unwind, small], "")) == 3
+    with pytest.raises(_Refuse, match="joint 7 turns 5.87 rad"):
+        chain([small, unwind], "spoon")
+    with pytest.raises(_Refuse, match="joint 4"):  # not a continuous joint: no unwinding
+        chain([np.array([0, 0, 0, 2 * np.pi - 0.1, 0, 0, 0])], "")

@@ -85,8 +85,11 @@ PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is 
 PATH_CHECK_STEP_RAD = 0.015
 # The most any joint may turn between consecutive IK points of a line (points 5 mm - 5 cm or
 # ≤ 15° apart): the three scenarios' dry runs turn a joint at most 0.66 rad between points;
-# a point solved from another seed on another branch jumped 3.5-7.2 rad (the spray bottle's
-# reach, the cap's insert), a swing of the whole arm between two points of a straight line.
+# a point solved from another seed on another branch jumped 3.5 rad (the spray bottle's reach)
+# and 4.4 rad (the cap's insert), a swing of the whole arm between two points of a straight
+# line. A continuous joint at the end of its ±2π range may unwind a whole turn (within this of
+# it) while the gripper is empty: the wrist spins once in a transit (7.2 rad in the bottle's
+# reach), which the path check sees; holding something, it would swing the object round.
 CHAIN_MAX_STEP_RAD = 1.0
 PATH_SAMPLE_S = 0.02
 # Arm links (not the hand) keep this from everything, at IK's goals and along the path
@@ -340,9 +343,13 @@ class PrimitivePlanner:
         """IK of each goal of a line, each seeded by the last solution; refused where a
         point can only be reached on another branch (``CHAIN_MAX_STEP_RAD``)."""
         qs, q_prev = [], np.asarray(q_start, dtype=float)
+        turns = (self.limits.position_upper - self.limits.position_lower) > 2 * np.pi
         for goal in goals:
             q = self._ik(scene, goal, q_prev, q_start).q
             step = np.abs(q - q_prev)
+            if not scene.held:  # an empty gripper's wrist may unwind a whole turn
+                unwound = turns & (np.abs(step - 2 * np.pi) <= CHAIN_MAX_STEP_RAD)
+                step = np.where(unwound, np.abs(step - 2 * np.pi), step)
             if np.max(step) > CHAIN_MAX_STEP_RAD:
                 j = int(np.argmax(step))
                 raise _Refuse(f"the line cannot be followed: at '{goal.name}' joint {j + 1} "
