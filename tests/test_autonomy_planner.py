@@ -450,8 +450,9 @@ def _snapshot_from_json(path):
 
     d = json.loads(path.read_text())
     return WorldSnapshot(
-        q=np.array(d["q"]), held=d["held"], X_GO=np.array(d["X_GO"]),
-        gripper_width_m=d["gripper_width_m"],
+        q=np.array(d["q"]), held=d["held"],
+        X_GO=None if d["X_GO"] is None else np.array(d["X_GO"]),
+        gripper_width_m=d["gripper_width_m"], v=np.array(d.get("v", np.zeros(7))),
         object_poses_W={k: np.array(v) for k, v in d["object_poses_W"].items()})
 
 
@@ -513,3 +514,24 @@ def test_a_line_is_refused_where_a_point_jumps_branch_but_an_empty_wrist_may_unw
         chain([small, unwind], "spoon")
     with pytest.raises(_Refuse, match="joint 4"):  # not a continuous joint: no unwinding
         chain([np.array([0, 0, 0, 2 * np.pi - 0.1, 0, 0, 0])], "")
+
+
+def test_a_reach_from_a_wound_up_wrist_goes_by_the_home_posture(cap_lifted):
+    """The closed loop's cleaning sponge right after the screw (the wrist wound up, joints 5
+    and 7 at 4.55 and 5.77 rad; tests/data/cleaning_sponge_reach_after_screw.json): no
+    straight transit to the bottle's pre-grasp, direct or over, can be followed without a
+    branch jump (joint 1 turning 2.8 rad between two points), so the reach was refused. It
+    goes back to the home posture in joint space and on along the line from there."""
+    from pathlib import Path
+
+    planner, _ = cap_lifted
+    wound = _snapshot_from_json(Path(__file__).parent / "data"
+                                / "cleaning_sponge_reach_after_screw.json")
+    plan = planner.plan(wound, PrimitiveRequest("reach", "spray_bottle"))
+    assert isinstance(plan, Plan), plan.reason
+    transit = plan.stages[0].trajectory
+    assert plan.stages[0].label == "transit"
+    np.testing.assert_allclose(transit.segments[0].at_time(transit.segments[0].duration)[0],
+                               planner.q_home, atol=1e-6)  # rests at home first
+    assert check_limits(transit, planner.limits) == []
+    assert planned_outcome(planner.world, wound, plan).held == "spray_bottle"

@@ -579,7 +579,26 @@ class PrimitivePlanner:
                 return self._trajectory(scene, start, qs, smooth=True, label="transit")
             except _Refuse as e:
                 reasons.append(str(e))
+        try:
+            return self._transit_via_home(scene, start, X_pre, frame)
+        except _Refuse as e:
+            reasons.append(f"via home: {e}")
         raise _Refuse("transit: " + "; ".join(reasons))
+
+    def _transit_via_home(self, scene, start, X_pre, frame):
+        """Back to the home posture in joint space (the empty gripper; to rest there), then
+        the straight line from there to the pre-grasp: where no line from the arm's posture
+        can be followed without a branch jump (a wrist wound up by a screw, an elbow on the
+        other side), the home posture starts one that can. Trajectory and clearance."""
+        home, c_home = self._trajectory(scene, start, [self.q_home], label="transit home")
+        line = geo.interpolate_poses(scene.X_WG(self.q_home), X_pre, 0.05, np.deg2rad(15.0))
+        goals = self._pose_goals(f"transit {frame}", GRIPPER, line[1:-1], TRANSIT_CLEARANCE_M,
+                                 tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
+        goals += self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
+                                  TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
+        qs = self._ik_chain(scene, goals, self.q_home)
+        out, c_line = self._trajectory(scene, home.final, qs, smooth=True, label="transit")
+        return JointTrajectory(home.segments + out.segments), min(c_home, c_line)
 
     def _transit_over_heights(self, snapshot, p_from, p_to) -> list:
         """Heights (world z of the grasp frame) of a transit's detour: -inf (12 cm up from
