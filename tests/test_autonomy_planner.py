@@ -521,7 +521,7 @@ def test_a_reach_from_a_wound_up_wrist_goes_by_the_home_posture(cap_lifted):
     and 7 at 4.55 and 5.77 rad; tests/data/cleaning_sponge_reach_after_screw.json): no
     straight transit to the bottle's pre-grasp, direct or over, can be followed without a
     branch jump (joint 1 turning 2.8 rad between two points), so the reach was refused. It
-    goes back to the home posture in joint space and on along the line from there."""
+    rises, goes back to the home posture in joint space and on along the line from there."""
     from pathlib import Path
 
     planner, _ = cap_lifted
@@ -531,7 +531,31 @@ def test_a_reach_from_a_wound_up_wrist_goes_by_the_home_posture(cap_lifted):
     assert isinstance(plan, Plan), plan.reason
     transit = plan.stages[0].trajectory
     assert plan.stages[0].label == "transit"
-    np.testing.assert_allclose(transit.segments[0].at_time(transit.segments[0].duration)[0],
-                               planner.q_home, atol=1e-6)  # rests at home first
+    ends = [np.asarray(seg.at_time(seg.duration)[0]) for seg in transit.segments]
+    assert any(np.allclose(q, planner.q_home, atol=1e-6) for q in ends)  # by home
     assert check_limits(transit, planner.limits) == []
     assert planned_outcome(planner.world, wound, plan).held == "spray_bottle"
+
+
+def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there(cap_lifted):
+    """The closed loop's cleaning sponge (seed 1) carried the spray bottle 15 cm from the
+    sponge (tests/data/cleaning_sponge_spray_from_15cm.json), where even the 60° tilt aims the
+    nozzle 94 mm past it: the spray ran and its post-condition failed. The spray is refused
+    with the reason, and a move to the sponge takes only a goal from which a tilt aims within
+    the post-condition's tolerance."""
+    from pathlib import Path
+
+    from gaze_autonomy.autonomy.postconditions import AIM_TOL_M
+
+    planner, _ = cap_lifted
+    near = _snapshot_from_json(Path(__file__).parent / "data"
+                               / "cleaning_sponge_spray_from_15cm.json")
+    spray = planner.plan(near, PrimitiveRequest("manipulate", "sponge", "spray"))
+    assert isinstance(spray, Refusal) and "misses by 94 mm" in spray.reason, spray
+    move = planner.plan(near, PrimitiveRequest("move", "sponge"))
+    assert isinstance(move, Plan), move.reason
+    there = planned_outcome(planner.world, near, move)
+    X_WB = there.object_poses_W["spray_bottle"]
+    assert planner._spray_aim(there, "spray_bottle", "sponge", X_WB)[3] <= AIM_TOL_M
+    spray = planner.plan(there, PrimitiveRequest("manipulate", "sponge", "spray"))
+    assert isinstance(spray, Plan), spray.reason

@@ -37,6 +37,7 @@ from gaze_autonomy.autonomy.ik import (
     pose_goal,
     solve_ik,
 )
+from gaze_autonomy.autonomy.postconditions import AIM_TOL_M
 from gaze_autonomy.autonomy.trajectory import (
     JointLimits,
     JointState,
@@ -91,6 +92,8 @@ PATH_CHECK_STEP_RAD = 0.015
 # it) while the gripper is empty: the wrist spins once in a transit (7.2 rad in the bottle's
 # reach), which the path check sees; holding something, it would swing the object round.
 CHAIN_MAX_STEP_RAD = 1.0
+# A transit by the home posture first rises this much along a line (_transit_via_home).
+VIA_HOME_RISE_M = 0.15
 PATH_SAMPLE_S = 0.02
 # Arm links (not the hand) keep this from everything, at IK's goals and along the path
 # between them: the safety monitor's 1 mm and a margin for the tracking error between the
@@ -586,11 +589,35 @@ class PrimitivePlanner:
         raise _Refuse("transit: " + "; ".join(reasons))
 
     def _transit_via_home(self, scene, start, X_pre, frame):
-        """Back to the home posture in joint space (the empty gripper; to rest there), then
-        the straight line from there to the pre-grasp: where no line from the arm's posture
-        can be followed without a branch jump (a wrist wound up by a screw, an elbow on the
-        other side), the home posture starts one that can. Trajectory and clearance."""
-        home, c_home = self._trajectory(scene, start, [self.q_home], label="transit home")
+        """Up ``VIA_HOME_RISE_M`` along a line (or not, where that cannot be followed), back to
+        the home posture in joint space (the empty gripper; to rest there), then the straight
+        line from there to the pre-grasp: where no line from the arm's posture can be followed
+        without a branch jump (a wrist wound up by a screw, an elbow on the other side), the
+        home posture starts one that can. The rise first: from low over the table the
+        joint-space way home passed 98.7 mm into it. Trajectory and clearance."""
+        reasons = []
+        for rise in (VIA_HOME_RISE_M, 0.0):
+            try:
+                return self._via_home(scene, start, X_pre, frame, rise)
+            except _Refuse as e:
+                reasons.append(f"rising {rise * 100:.0f} cm: {e}")
+        raise _Refuse("; ".join(reasons))
+
+    def _via_home(self, scene, start, X_pre, frame, rise):
+        segments, clearances, state = [], [], start
+        if rise > 0:
+            X_now = scene.X_WG(start.q)
+            X_up = geo.translated(X_now, (0.0, 0.0, rise))
+            qs = self._ik_chain(scene, self._pose_goals(
+                f"transit {frame} up", GRIPPER, geo.interpolate_poses(X_now, X_up, 0.05)[1:],
+                TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD), start.q)
+            up, c = self._trajectory(scene, start, qs, smooth=True, label="transit up")
+            segments += up.segments
+            clearances.append(c)
+            state = up.final
+        home, c_home = self._trajectory(scene, state, [self.q_home], label="transit home")
+        segments += home.segments
+        clearances.append(c_home)
         line = geo.interpolate_poses(scene.X_WG(self.q_home), X_pre, 0.05, np.deg2rad(15.0))
         goals = self._pose_goals(f"transit {frame}", GRIPPER, line[1:-1], TRANSIT_CLEARANCE_M,
                                  tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
@@ -598,7 +625,7 @@ class PrimitivePlanner:
                                   TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
         qs = self._ik_chain(scene, goals, self.q_home)
         out, c_line = self._trajectory(scene, home.final, qs, smooth=True, label="transit")
-        return JointTrajectory(home.segments + out.segments), min(c_home, c_line)
+        return JointTrajectory(segments + out.segments), min(*clearances, c_line)
 
     def _transit_over_heights(self, snapshot, p_from, p_to) -> list:
         """Heights (world z of the grasp frame) of a transit's detour: -inf (12 cm up from
@@ -636,6 +663,14 @@ class PrimitivePlanner:
         reasons = []
         for X_goal in self._move_goal_candidates(goal_kind, snapshot, held, target, X_WT,
                                                  X_WO_now):
+            # A bottle aimed at its target sprays next: a goal from which no tilt aims the
+            # nozzle at it is no goal (at 15 cm the sponge lay below the 60° tilt: the spray
+            # missed it by 94 mm and its post-condition failed; cleaning sponge, seed 1).
+            if goal_kind == "aim_at" and self._spray_aim(
+                    snapshot, held, target, X_goal)[3] > AIM_TOL_M:
+                reasons.append(f"no tilt aims the nozzle at {target} from the goal "
+                               f"{np.round(X_goal[:2, 3], 3).tolist()}")
+                continue
             try:
                 stages, clearance, end = self._carry(
                     scene, snapshot, start, X_goal, ignore_start, ignore_goal,
@@ -1161,8 +1196,10 @@ class PrimitivePlanner:
         return ([self._motion(f"{label} tilt", trajectory_out, monitored=monitored_tilt), hold,
                  self._motion(f"{label} return", trajectory_back)], min(c1, c2))
 
-    def _manipulate_spray(self, scene, snapshot, start, held, target):
-        X_WB = scene.X_WO(held, snapshot.q)
+    def _spray_aim(self, snapshot, held, target, X_WB):
+        """(tilt, pivot, axis, miss): the tilt (0-60° in 2° steps, toward the nozzle's side,
+        about a point 10 cm above the bottle's base) that aims the sprayer's nozzle nearest
+        the target, and how far its line passes from the target (m)."""
         nozzle = self._nozzle_in_held(snapshot, held)
         if nozzle is None:
             raise _Refuse(f"spray {target}: the bottle has no sprayer on it")
@@ -1178,7 +1215,19 @@ class PrimitivePlanner:
             return np.linalg.norm(w - (w @ d) * d) if w @ d > 0 else np.inf
 
         angles = np.deg2rad(np.arange(0, 61, 2.0))
-        tilt = float(angles[np.argmin([aim_error(a) for a in angles])])
+        errors = [aim_error(a) for a in angles]
+        k = int(np.argmin(errors))
+        return float(angles[k]), pivot, axis, float(errors[k])
+
+    def _manipulate_spray(self, scene, snapshot, start, held, target):
+        X_WB = scene.X_WO(held, snapshot.q)
+        p_N_B, d_N_B = self._nozzle_in_held(snapshot, held) or (None, None)
+        p_T = snapshot.object_poses_W[target][:3, 3] + (0, 0, 0.01)
+        tilt, pivot, axis, miss = self._spray_aim(snapshot, held, target, X_WB)
+        if miss > AIM_TOL_M:
+            raise _Refuse(f"spray {target}: no tilt aims the nozzle at it from here (the best, "
+                          f"{np.rad2deg(tilt):.0f} deg, misses by {miss * 1e3:.0f} mm; the "
+                          f"post-condition allows {AIM_TOL_M * 1e3:.0f})")
         stages, clearance = self._tilt_and_return(scene, start, held, X_WB, pivot, axis, tilt,
                                                   "spray", SPRAY_HOLD_S)
         post = PostCondition("sprayed", held, target, {"nozzle_B": p_N_B, "dir_B": d_N_B,
