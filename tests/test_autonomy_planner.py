@@ -443,12 +443,14 @@ def test_a_loaded_spoon_goes_into_the_mug_where_it_can_drop(planner, spoon_yaw_d
     assert isinstance(drop, Plan) and drop.subverb == "drop", drop
 
 
-def _snapshot_from_json(path):
+def _loop_state(name):
+    """A WorldSnapshot saved from a closed-loop run (tests/data/NAME)."""
     import json
+    from pathlib import Path
 
     from gaze_autonomy.autonomy.world import WorldSnapshot
 
-    d = json.loads(path.read_text())
+    d = json.loads((Path(__file__).parent / "data" / name).read_text())
     return WorldSnapshot(
         q=np.array(d["q"]), held=d["held"],
         X_GO=None if d["X_GO"] is None else np.array(d["X_GO"]),
@@ -463,13 +465,10 @@ def test_a_lid_goes_over_its_seat_where_its_seating_can_be_followed(cap_lifted):
     4.4 rad between points 5 mm apart); the line is refused as such, not followed into the
     bottle ("the path passes 68.9 mm into something"), and the move over the seat takes a goal
     from which the insert and the screw can be followed."""
-    from pathlib import Path
-
     from gaze_autonomy.autonomy.primitives import CHAIN_MAX_STEP_RAD
 
     planner, _ = cap_lifted
-    stuck = _snapshot_from_json(Path(__file__).parent / "data"
-                                / "cleaning_sponge_cap_over_bottle.json")
+    stuck = _loop_state("cleaning_sponge_cap_over_bottle.json")
     insert = planner.plan(stuck, PrimitiveRequest("manipulate", "spray_bottle", "insert"))
     assert isinstance(insert, Refusal) and "another branch" in insert.reason, insert
     move = planner.plan(stuck, PrimitiveRequest("move", "spray_bottle"))
@@ -522,11 +521,8 @@ def test_a_reach_from_a_wound_up_wrist_goes_by_the_home_posture(cap_lifted):
     straight transit to the bottle's pre-grasp, direct or over, can be followed without a
     branch jump (joint 1 turning 2.8 rad between two points), so the reach was refused. It
     rises, goes back to the home posture in joint space and on along the line from there."""
-    from pathlib import Path
-
     planner, _ = cap_lifted
-    wound = _snapshot_from_json(Path(__file__).parent / "data"
-                                / "cleaning_sponge_reach_after_screw.json")
+    wound = _loop_state("cleaning_sponge_reach_after_screw.json")
     plan = planner.plan(wound, PrimitiveRequest("reach", "spray_bottle"))
     assert isinstance(plan, Plan), plan.reason
     transit = plan.stages[0].trajectory
@@ -543,13 +539,10 @@ def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there
     nozzle 94 mm past it: the spray ran and its post-condition failed. The spray is refused
     with the reason, and a move to the sponge takes only a goal from which a tilt aims within
     the post-condition's tolerance."""
-    from pathlib import Path
-
     from gaze_autonomy.autonomy.postconditions import AIM_TOL_M
 
     planner, _ = cap_lifted
-    near = _snapshot_from_json(Path(__file__).parent / "data"
-                               / "cleaning_sponge_spray_from_15cm.json")
+    near = _loop_state("cleaning_sponge_spray_from_15cm.json")
     spray = planner.plan(near, PrimitiveRequest("manipulate", "sponge", "spray"))
     assert isinstance(spray, Refusal) and "misses by 94 mm" in spray.reason, spray
     move = planner.plan(near, PrimitiveRequest("move", "sponge"))
