@@ -251,3 +251,19 @@ def test_two_vetoes_escalate_to_confirm_until_the_window_passes_without_one():
     (off,) = run([(1.0, {REACH_MUG: 0.9}, {"veto": True})], CONFIG, state=ModeState(
         mode=Mode.EXECUTING, active=REACH_MUG, veto_times_s=(0.5,)))
     assert not needs_confirm(off, 1.01, CONFIG)
+
+
+def test_a_vetoed_pair_that_stays_high_is_released_after_veto_max_s():
+    """A veto holds a pair off while it stays high, but not for ever: a veto of the intended
+    reach by mistake locked it out for 300 s in closed loop while every other pair was fired
+    and vetoed in turn. After veto_max_s it can fire again."""
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, veto_max_s=3.0)
+    state = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON, spent=frozenset({REACH_SPOON}))
+    (state,) = run([(1.0, {REACH_SPOON: 0.9}, {"veto": True})], config, state=state)
+    assert REACH_SPOON in state.vetoed and REACH_SPOON in state.spent
+    states = run(steady(REACH_SPOON, 0.9, 1.01, 3.9), config, state=state)
+    assert Mode.PLANNING not in modes(states)  # held off while it stays high...
+    states = run(steady(REACH_SPOON, 0.9, 3.9, 4.5), config, state=states[-1])
+    fired = [s for s in states if s.mode == Mode.PLANNING]
+    assert fired and fired[0].active == REACH_SPOON  # ... until 3 s after the veto
+    assert REACH_SPOON not in states[-1].vetoed

@@ -45,6 +45,8 @@ class ExecutorConfig:
     # A vetoed pair stays vetoed until its probability has stayed below threshold - hysteresis
     # this long (s): a dip in a saccade does not release it.
     veto_release_s: float = 1.0
+    # ... and at most this long (s), however high it stays: "not that one" speaks for a while.
+    veto_max_s: float = 10.0
     # The recogniser's pairs conditioned on what the arm can do now (``allowable_only``): pairs
     # the world rules out (a reach with a full gripper; move, manipulate or set down with an
     # empty one; a pair not in the affordance table) count as 0 and the rest are divided by
@@ -162,7 +164,7 @@ def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -
     if not isinstance(config.confirm_after_vetoes, int) or config.confirm_after_vetoes < 0:
         fail("confirm_after_vetoes", f"is {config.confirm_after_vetoes!r}; expected an integer "
              ">= 0 (0: never)")
-    for key in ("dwell_s", "veto_release_s", "confirm_window_s"):
+    for key in ("dwell_s", "veto_release_s", "veto_max_s", "confirm_window_s"):
         if getattr(config, key) < 0:
             fail(key, f"is {getattr(config, key)}; expected >= 0")
     if not 0.0 < config.joint_velocity_fraction <= 1.0:

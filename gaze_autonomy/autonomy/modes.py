@@ -10,7 +10,9 @@ above threshold re-plans it (``retarget``; not in confirm mode). A pair that fir
 a primitive once.
 
 A veto says "not that one": with ``renormalise_after_veto`` the vetoed pair counts as 0 until
-its probability has stayed below ``threshold - hysteresis`` for ``veto_release_s``, and the
+its probability has stayed below ``threshold - hysteresis`` for ``veto_release_s`` (or for
+``veto_max_s`` at most, however high it stays: a veto of the intended pair by mistake locked it
+out while the operator kept looking at it, and every other pair was vetoed in turn), and the
 other pairs are divided by 1 - its probability (:func:`given_not`), so the next most likely
 pair can fire: a recogniser that splits a lid and the pitcher it sits on 53 / 47 fires the
 first, is vetoed, and the second becomes ~1. (Released at the first dip below the band, a
@@ -67,6 +69,8 @@ class ModeState:
     vetoed: frozenset = frozenset()
     # ((pair, t), …): since when each vetoed pair has been below threshold - hysteresis.
     vetoed_below_since: tuple = ()
+    # ((pair, t), …): when each vetoed pair was vetoed (released after veto_max_s at most).
+    vetoed_at: tuple = ()
     retarget: bool = False
     reason: str = ""
     # Times (s) of the vetoes within the last confirm_window_s, and until when armed pairs
@@ -132,15 +136,28 @@ def _with_veto(state: ModeState, t_s: float, config: ExecutorConfig) -> ModeStat
     return replace(state, veto_times_s=times, confirm_until_s=until)
 
 
+def _stamped(state: ModeState, vetoed, t_s: float) -> tuple:
+    """``state.vetoed_at`` with the pairs of ``vetoed`` not in it yet vetoed at ``t_s``."""
+    at = dict(state.vetoed_at)
+    for k in vetoed:
+        at.setdefault(k, t_s)
+    return tuple(sorted(at.items()))
+
+
 def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig,
                      exclude=None) -> ModeState:
     """Updates the dwelling candidate and the spent and vetoed sets from the probabilities."""
     low = config.threshold - config.hysteresis
-    spent = frozenset(k for k in state.spent if p.get(k, 0.0) >= low)
-    # A vetoed pair is released once it has stayed below the band for veto_release_s.
+    # A vetoed pair is released once it has stayed below the band for veto_release_s, or
+    # after veto_max_s however high it stays (then it may fire again at once: not spent).
     since = dict(state.vetoed_below_since)
+    at = dict(state.vetoed_at)
+    expired = {k for k in state.vetoed if t - at.get(k, t) >= config.veto_max_s - 1e-9}
+    spent = frozenset(k for k in state.spent if p.get(k, 0.0) >= low and k not in expired)
     vetoed, below = set(), {}
     for k in state.vetoed:
+        if k in expired:
+            continue  # "not that one" speaks for a while, not for ever
         if p.get(k, 0.0) >= low:
             vetoed.add(k)
         elif t - since.get(k, t) < config.veto_release_s - 1e-9:
@@ -159,7 +176,8 @@ def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig
         if candidate is None or (best != candidate and eligible[best] > p.get(candidate, 0.0)):
             candidate, since_s = best, t
     return replace(state, candidate=candidate, candidate_since_s=since_s, spent=spent,
-                   vetoed=vetoed, vetoed_below_since=tuple(sorted(below.items())))
+                   vetoed=vetoed, vetoed_below_since=tuple(sorted(below.items())),
+                   vetoed_at=tuple(sorted((k, v) for k, v in at.items() if k in vetoed)))
 
 
 def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> ModeState:
@@ -174,7 +192,8 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         why = "stop" if inputs.stop else "veto"
         vetoed = state.vetoed | ({state.active} if inputs.veto and state.active else set())
         aborted = replace(state, mode=Mode.ABORTED, reason=f"{why} pressed", retarget=False,
-                          candidate=None, vetoed=frozenset(vetoed))
+                          candidate=None, vetoed=frozenset(vetoed),
+                          vetoed_at=_stamped(state, vetoed, t))
         return _with_veto(aborted, t, config) if inputs.veto else aborted
 
     if mode == Mode.PLANNING:
@@ -210,7 +229,7 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
             spent = tracked.spent | dropped
             vetoed = tracked.vetoed | (dropped if inputs.veto else set())
             idle = replace(tracked, mode=Mode.IDLE, candidate=None, spent=frozenset(spent),
-                           vetoed=frozenset(vetoed),
+                           vetoed=frozenset(vetoed), vetoed_at=_stamped(tracked, vetoed, t),
                            reason="veto pressed" if inputs.veto else "stop pressed")
             return _with_veto(idle, t, config) if inputs.veto else idle
         if tracked.candidate != state.candidate:

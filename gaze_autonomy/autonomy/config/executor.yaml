@@ -35,6 +35,12 @@ renormalise_after_veto: true
 # again 0.5 s after each of 30 vetoes while the operator looked back at the spoon beside it
 # (powdered drink, recogniser, seed 0, after an idle period).
 veto_release_s: 1.0
+# ... and at most this long (s), however high it stays: "not that one" speaks for a while. A
+# veto of the intended "reach pitcher" (the operator's, 2.7 s into the reach; why it judged the
+# reach wrong is not known yet) locked it out for 300 s while the operator kept looking at the
+# pitcher, and the reaches of everything beside it were fired and vetoed in turn, 99 times
+# (powdered drink, recogniser, seed 1).
+veto_max_s: 10.0
 # Condition the pairs on what the gripper's content and the affordance table allow now
 # (P(pair | allowable)). Off: replayed on closed-loop streams it fires the intended pair about
 # as often, but it also turns the recogniser's spread-out output during idle gaze into
