@@ -573,12 +573,8 @@ class PrimitivePlanner:
         for corners in routes:
             line = [p for a, b in zip(corners[:-1], corners[1:], strict=True)
                     for p in geo.interpolate_poses(a, b, 0.05, np.deg2rad(15.0))]
-            goals = self._pose_goals(f"transit {frame}", GRIPPER, line[:-1],
-                                     TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
-            goals += self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
-                                      TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
             try:
-                qs = self._ik_chain(scene, goals, start.q)
+                qs = self._ik_chain(scene, self._transit_goals(frame, line), start.q)
                 return self._trajectory(scene, start, qs, smooth=True, label="transit")
             except _Refuse as e:
                 reasons.append(str(e))
@@ -587,6 +583,14 @@ class PrimitivePlanner:
         except _Refuse as e:
             reasons.append(f"via home: {e}")
         raise _Refuse("transit: " + "; ".join(reasons))
+
+    def _transit_goals(self, frame, line):
+        """IK goals of a transit along ``line`` (gripper poses): loose vias, then the
+        pre-grasp at its end."""
+        goals = self._pose_goals(f"transit {frame}", GRIPPER, line[:-1], TRANSIT_CLEARANCE_M,
+                                 tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
+        return goals + self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
+                                        TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
 
     def _transit_via_home(self, scene, start, X_pre, frame):
         """Up ``VIA_HOME_RISE_M`` along a line (or not, where that cannot be followed), back to
@@ -619,11 +623,7 @@ class PrimitivePlanner:
         segments += home.segments
         clearances.append(c_home)
         line = geo.interpolate_poses(scene.X_WG(self.q_home), X_pre, 0.05, np.deg2rad(15.0))
-        goals = self._pose_goals(f"transit {frame}", GRIPPER, line[1:-1], TRANSIT_CLEARANCE_M,
-                                 tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD)
-        goals += self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
-                                  TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
-        qs = self._ik_chain(scene, goals, self.q_home)
+        qs = self._ik_chain(scene, self._transit_goals(frame, line[1:]), self.q_home)
         out, c_line = self._trajectory(scene, home.final, qs, smooth=True, label="transit")
         return JointTrajectory(segments + out.segments), min(*clearances, c_line)
 
