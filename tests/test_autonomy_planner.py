@@ -549,6 +549,7 @@ def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there
     assert isinstance(move, Plan), move.reason
     there = planned_outcome(planner.world, near, move)
     X_WB = there.object_poses_W["spray_bottle"]
-    assert planner._spray_aim(there, "spray_bottle", "sponge", X_WB)[3] <= AIM_TOL_M
+    spray = planner._spray_target(there, "spray_bottle", "sponge")
+    assert planner._spray_aim(*spray, X_WB)[3] <= AIM_TOL_M
     spray = planner.plan(there, PrimitiveRequest("manipulate", "sponge", "spray"))
     assert isinstance(spray, Plan), spray.reason

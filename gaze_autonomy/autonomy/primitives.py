@@ -661,13 +661,13 @@ class PrimitivePlanner:
         ignore_start = self._resting_pairs(snapshot, held)
         ignore_goal = ()
         reasons = []
+        spray = self._spray_target(snapshot, held, target) if goal_kind == "aim_at" else None
         for X_goal in self._move_goal_candidates(goal_kind, snapshot, held, target, X_WT,
                                                  X_WO_now):
             # A bottle aimed at its target sprays next: a goal from which no tilt aims the
             # nozzle at it is no goal (at 15 cm the sponge lay below the 60° tilt: the spray
             # missed it by 94 mm and its post-condition failed; cleaning sponge, seed 1).
-            if goal_kind == "aim_at" and self._spray_aim(
-                    snapshot, held, target, X_goal)[3] > AIM_TOL_M:
+            if spray is not None and self._spray_aim(*spray, X_goal)[3] > AIM_TOL_M:
                 reasons.append(f"no tilt aims the nozzle at {target} from the goal "
                                f"{np.round(X_goal[:2, 3], 3).tolist()}")
                 continue
@@ -1196,15 +1196,21 @@ class PrimitivePlanner:
         return ([self._motion(f"{label} tilt", trajectory_out, monitored=monitored_tilt), hold,
                  self._motion(f"{label} return", trajectory_back)], min(c1, c2))
 
-    def _spray_aim(self, snapshot, held, target, X_WB):
-        """(tilt, pivot, axis, miss): the tilt (0-60° in 2° steps, toward the nozzle's side,
-        about a point 10 cm above the bottle's base) that aims the sprayer's nozzle nearest
-        the target, and how far its line passes from the target (m)."""
+    def _spray_target(self, snapshot, held, target):
+        """((nozzle point, direction) in the held bottle's frame, the target's point aimed at
+        in the world), or a refusal when no sprayer sits on the bottle."""
         nozzle = self._nozzle_in_held(snapshot, held)
         if nozzle is None:
             raise _Refuse(f"spray {target}: the bottle has no sprayer on it")
+        return nozzle, snapshot.object_poses_W[target][:3, 3] + (0, 0, 0.01)
+
+    @staticmethod
+    def _spray_aim(nozzle, p_T, X_WB):
+        """(tilt, pivot, axis, miss): the tilt (0-60° in 2° steps, toward the nozzle's side,
+        about a point 10 cm above the bottle's base) that aims the sprayer's nozzle
+        (``_spray_target``) nearest p_T with the bottle at X_WB, and how far its line passes
+        from p_T (m)."""
         p_N_B, d_N_B = nozzle
-        p_T = snapshot.object_poses_W[target][:3, 3] + (0, 0, 0.01)
         axis = _tilt_axis(X_WB[:3, :3] @ d_N_B)
         pivot = X_WB[:3, 3] + (0, 0, 0.1)
 
@@ -1221,16 +1227,15 @@ class PrimitivePlanner:
 
     def _manipulate_spray(self, scene, snapshot, start, held, target):
         X_WB = scene.X_WO(held, snapshot.q)
-        p_N_B, d_N_B = self._nozzle_in_held(snapshot, held) or (None, None)
-        p_T = snapshot.object_poses_W[target][:3, 3] + (0, 0, 0.01)
-        tilt, pivot, axis, miss = self._spray_aim(snapshot, held, target, X_WB)
+        nozzle, p_T = self._spray_target(snapshot, held, target)
+        tilt, pivot, axis, miss = self._spray_aim(nozzle, p_T, X_WB)
         if miss > AIM_TOL_M:
             raise _Refuse(f"spray {target}: no tilt aims the nozzle at it from here (the best, "
                           f"{np.rad2deg(tilt):.0f} deg, misses by {miss * 1e3:.0f} mm; the "
                           f"post-condition allows {AIM_TOL_M * 1e3:.0f})")
         stages, clearance = self._tilt_and_return(scene, start, held, X_WB, pivot, axis, tilt,
                                                   "spray", SPRAY_HOLD_S)
-        post = PostCondition("sprayed", held, target, {"nozzle_B": p_N_B, "dir_B": d_N_B,
+        post = PostCondition("sprayed", held, target, {"nozzle_B": nozzle[0], "dir_B": nozzle[1],
                                                        "target_W": p_T})
         return stages, post, clearance
 
