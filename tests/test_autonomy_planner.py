@@ -458,6 +458,17 @@ def _loop_state(name):
         object_poses_W={k: np.array(v) for k, v in d["object_poses_W"].items()})
 
 
+def _refused_then_moved(planner, state, manipulation, reason, target):
+    """From ``state``: ``manipulation`` (subverb, target) is refused with ``reason`` in its
+    text, and a move to ``target`` plans; the world after that move."""
+    subverb, on = manipulation
+    refused = planner.plan(state, PrimitiveRequest("manipulate", on, subverb))
+    assert isinstance(refused, Refusal) and reason in refused.reason, refused
+    move = planner.plan(state, PrimitiveRequest("move", target))
+    assert isinstance(move, Plan), move.reason
+    return planned_outcome(planner.world, state, move)
+
+
 def test_a_lid_goes_over_its_seat_where_its_seating_can_be_followed(cap_lifted):
     """The closed loop's cleaning sponge carried the cap over the bottle with the elbow at its
     limit (joint 4 at -2.56 of ±2.57 rad, tests/data/cleaning_sponge_cap_over_bottle.json).
@@ -468,12 +479,8 @@ def test_a_lid_goes_over_its_seat_where_its_seating_can_be_followed(cap_lifted):
     from gaze_autonomy.autonomy.primitives import CHAIN_MAX_STEP_RAD
 
     planner, _ = cap_lifted
-    stuck = _loop_state("cleaning_sponge_cap_over_bottle.json")
-    insert = planner.plan(stuck, PrimitiveRequest("manipulate", "spray_bottle", "insert"))
-    assert isinstance(insert, Refusal) and "another branch" in insert.reason, insert
-    move = planner.plan(stuck, PrimitiveRequest("move", "spray_bottle"))
-    assert isinstance(move, Plan), move.reason
-    over = planned_outcome(planner.world, stuck, move)
+    over = _refused_then_moved(planner, _loop_state("cleaning_sponge_cap_over_bottle.json"),
+                               ("insert", "spray_bottle"), "another branch", "spray_bottle")
     assert abs(over.q[3]) < 2.4  # the elbow off its limit
     for subverb in ("insert", "screw"):
         plan = planner.plan(over, PrimitiveRequest("manipulate", "spray_bottle", subverb))
@@ -542,12 +549,8 @@ def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there
     from gaze_autonomy.autonomy.postconditions import AIM_TOL_M
 
     planner, _ = cap_lifted
-    near = _loop_state("cleaning_sponge_spray_from_15cm.json")
-    spray = planner.plan(near, PrimitiveRequest("manipulate", "sponge", "spray"))
-    assert isinstance(spray, Refusal) and "misses by 94 mm" in spray.reason, spray
-    move = planner.plan(near, PrimitiveRequest("move", "sponge"))
-    assert isinstance(move, Plan), move.reason
-    there = planned_outcome(planner.world, near, move)
+    there = _refused_then_moved(planner, _loop_state("cleaning_sponge_spray_from_15cm.json"),
+                                ("spray", "sponge"), "misses by 94 mm", "sponge")
     X_WB = there.object_poses_W["spray_bottle"]
     spray = planner._spray_target(there, "spray_bottle", "sponge")
     assert planner._spray_aim(*spray, X_WB)[3] <= AIM_TOL_M
