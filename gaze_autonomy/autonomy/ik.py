@@ -160,7 +160,8 @@ def solve_ik(scene, goal: IkGoal, seeds_q, snopt: bool = True) -> IkResult:
                 # A pose missed without the clearance constraint is not reached with it: the
                 # constrained solves (1.5-2.3 s each for an unreachable orientation, against
                 # ~10 ms for a reachable one) are kept for solutions that only lack clearance.
-                posed = max(_measure(scene, goal).values(), default=-1.0) <= 1e-6
+                excess = _measure(scene, goal)
+                posed = max(excess.values(), default=-1.0) <= 1e-6
                 if (snopt and posed and goal.min_distance_m > 0
                         and clearance < goal.min_distance_m):
                     with scene.drake_filtered():
@@ -168,6 +169,7 @@ def solve_ik(scene, goal: IkGoal, seeds_q, snopt: bool = True) -> IkResult:
                                                    goal.min_distance_m)
                     plant.SetPositions(ctx, q_try)
                     clearance, arm_clearance = scene.clearances_m()
+                    excess = _measure(scene, goal)
                 if snopt and posed and arm_clearance < goal.arm_link_min_distance_m:
                     # The arm's links alone pushed away (the hand may have to be closer), a
                     # little farther than needed: the path between the goals keeps it too.
@@ -177,7 +179,7 @@ def solve_ik(scene, goal: IkGoal, seeds_q, snopt: bool = True) -> IkResult:
                             goal.arm_link_min_distance_m + ARM_LINK_SOLVE_MARGIN_M)
                     plant.SetPositions(ctx, q_try)
                     clearance, arm_clearance = scene.clearances_m()
-                excess = _measure(scene, goal)
+                    excess = _measure(scene, goal)
                 worst_name, worst = max(excess.items(), key=lambda kv: kv[1], default=("", -1.0))
                 q_arm = q_try[arm]
                 in_limits = bool(np.all((q_arm >= lower - 1e-6) & (q_arm <= upper + 1e-6)))
