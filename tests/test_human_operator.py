@@ -191,6 +191,9 @@ def test_a_wrong_reach_is_vetoed_after_the_reaction_time(station):
     t_close = 3.0 + 2.0 * (0.3 - 0.10) / (0.3 - 0.03)
     assert vetoed[0] == pytest.approx(t_close + EVIDENCE_S + reaction, abs=0.06)
     assert 0.25 <= reaction <= 0.6 and seen.vetoes == 1
+    # The veto names what was seen (the loop's veto events carry it).
+    assert seen.veto_reason.startswith("seen: closing in on mug (")
+    assert "pitcher_lid" in seen.veto_reason
     # The intent is unchanged and looked at again: the eyes go back to the lid.
     after = [s for s in samples if s["t"] > vetoed[0] + 0.5]
     assert all(s["intent"][2] == w.column("pitcher_lid") for s in after)
@@ -451,6 +454,7 @@ def test_a_move_to_the_wrong_target_is_vetoed(station):
     vetoed = [s["t"] for s in samples if s["buttons"][1] > 0]
     assert vetoed and vetoed[0] > 1.0 + w.operator.setup.traits.reaction_s
     assert all(s["intent"][2] == w.column("pitcher") for s in samples)
+    assert w.state.veto_reason == "seen: spoon carried to mug"
 
 
 def test_resting_the_eyes_on_an_object_in_an_idle_period(station):
@@ -547,7 +551,7 @@ def test_a_lid_lowered_back_onto_its_seat_is_wrong_when_a_set_down_is_meant():
     lifting = (view(0.0, [0, 0, 0.01]), view(DT, [0, 0, 0.013]))
     dipping = (view(0.0, [0, 0, 0.035]), view(DT, [0.002, 0, 0.03]))  # a hand's set-down
     carried_off = (view(0.0, [0.0, 0.0, 0.06]), view(DT, [0.0, 0.01, 0.06]))
-    assert wrong_action(set_down, lowering[1], lowering[0])
+    assert wrong_action(set_down, lowering[1], lowering[0]) == "pitcher_lid lowered onto pitcher"
     assert not wrong_action(set_down, lifting[1], lifting[0])
     assert not wrong_action(set_down, dipping[1], dipping[0])
     assert not wrong_action(set_down, carried_off[1], carried_off[0])
@@ -588,6 +592,32 @@ def test_a_bottle_has_arrived_to_spray_only_when_its_nozzle_is_aimed_at_the_spon
     assert arrived(view(np.deg2rad(20.0)), "spray_bottle", "sponge", spray)
     assert not arrived(view(np.deg2rad(90.0)), "spray_bottle", "sponge", spray)
     assert not arrived(view(np.pi), "spray_bottle", "sponge", spray)
+
+
+def test_the_bottle_lowered_onto_the_table_beside_the_sponge_is_wrong_when_a_spray_is_meant():
+    """The closed loop's cleaning sponge (recogniser, seed 0): the arm set the bottle down
+    beside the sponge (the free spot nearest the gaze, which is on the sponge) while the
+    operator meant to spray it, and no one vetoed, since beside the target was not "away". A
+    bottle is never sprayed from the table; its aim moving down high above the table is
+    right."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import WorldView, wrong_action
+
+    p_cap = np.array([0.3, 0.2, 0.75])
+
+    def view(t, p_bottle):
+        return WorldView(t, BOTTLE_NAMES, np.vstack([p_bottle, p_cap, P_SPONGE]),
+                         np.vstack([Q_UP, Q_UP, Q_UP]), p_bottle + [0, 0, 0.1], Q_UP, held=0)
+
+    beside = P_SPONGE + [-0.12, 0.0, 0.0]
+    spray = Primitive(verb="manipulate", target="sponge", held="spray_bottle", subverb="spray")
+    move = Primitive(verb="move", target="sponge", held="spray_bottle")
+    def down_to(z_m):  # the bottle's base 3 mm lower than a step before, z_m above the table
+        return view(DT, beside + [0, 0, z_m]), view(0.0, beside + [0, 0, z_m + 0.003])
+
+    for prim in (spray, move):
+        assert wrong_action(prim, *down_to(0.012)) == "spray_bottle lowered onto the table"
+        assert not wrong_action(prim, *down_to(0.15))  # aiming high above the table
 
 
 def test_a_slanted_lowering_into_the_pitcher_is_not_a_stir_but_circling_is():

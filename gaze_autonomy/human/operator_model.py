@@ -304,6 +304,9 @@ class OperatorState:
     first_view: WorldView | None = None
     previous_view: WorldView | None = None
     wrong_since_s: float = math.nan
+    # What the operator saw wrong, or the proposal it refused: the reason of the veto pending
+    # or last pressed (for the loop's events).
+    veto_reason: str = ""
     # The nearest the held object came to the intent's target during the intent (m) and the
     # intent it is for (world_view.carried_off).
     nearest_key: tuple = ()
@@ -487,18 +490,20 @@ def _update_intent(setup, state, view, t_s, rng) -> Primitive | None:
 def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None:
     reaction = setup.traits.reaction_s
     # Veto: a wrong action seen for EVIDENCE_S, answered after the reaction time.
-    wrong = wrong_action(prim, view, state.previous_view) if state.previous_view else False
+    wrong = wrong_action(prim, view, state.previous_view) if state.previous_view else ""
     d = target_distance_m(prim, view)
     if state.nearest_key != state.intent_key:
         state.nearest_key, state.nearest_m = state.intent_key, math.nan
     if d == d:
         state.nearest_m = d if state.nearest_m != state.nearest_m else min(state.nearest_m, d)
-    wrong = wrong or carried_off(prim, view, state.previous_view, state.nearest_m)
+    if not wrong and carried_off(prim, view, state.previous_view, state.nearest_m):
+        wrong = f"{prim.held} carried off from {prim.target}"
     if wrong and t_s >= state.veto_quiet_until_s:
         if math.isnan(state.wrong_since_s):
             state.wrong_since_s = t_s
         if math.isnan(state.veto_at_s) and t_s - state.wrong_since_s >= EVIDENCE_S - 1e-9:
             state.veto_at_s = state.wrong_since_s + EVIDENCE_S + reaction
+            state.veto_reason = f"seen: {wrong}"
     elif not wrong:
         state.wrong_since_s = math.nan
     # What the interface proposes: confirmed if it is the intent, vetoed if not.
@@ -515,6 +520,7 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
                 state.confirm_at_s = t_s + reaction
             elif math.isnan(state.veto_at_s) and t_s >= state.veto_quiet_until_s:
                 state.veto_at_s = t_s + reaction
+                state.veto_reason = "proposal refused"
     else:
         state.proposal_seen = ()
     if t_s >= state.veto_at_s:

@@ -527,16 +527,17 @@ def _act_seen(subverb: str, progress: Progress, tilt_now_rad: float) -> bool:
 APPROACH_STEP_M = 2e-4
 
 
-def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | None) -> bool:
-    """Whether the robot is visibly doing something other than ``prim`` (None: nothing is
-    intended, so closing in on any object, or carrying toward one, is wrong)."""
+def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | None) -> str:
+    """What the robot is visibly doing other than ``prim`` (None: nothing is intended, so
+    closing in on any object, or carrying toward one, is wrong), in a few words; "" where
+    nothing wrong is seen."""
     if previous is None:
-        return False
+        return ""
     held = view.held_name
     reach_target = prim.target if prim is not None and prim.verb == "reach" else ""
     intended_held = prim.held if prim is not None and prim.verb != "reach" else ""
     if held and held not in (intended_held, reach_target) and previous.held != view.held:
-        return True  # something else was just grasped
+        return f"grasped {held}"
     if not held:
         if reach_target:
             d_target = view.nearest_grasp_distance_m(reach_target)
@@ -551,13 +552,15 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
             # Closing in on it, faster than on the intended one (passing by does not count).
             closing = toward > APPROACH_STEP_M and toward > toward_target
             if closing and d < APPROACH_M and d + APPROACH_MARGIN_M < d_target:
-                return True
-        return False
+                return (f"closing in on {name} ({d * 1e3:.0f} mm"
+                        + (f", {reach_target} {d_target * 1e3:.0f} mm)" if reach_target else ")"))
+        return ""
     target = prim.target if prim is not None and prim.verb != "reach" and held == prim.held else ""
     if target == "table":
         target = ""
-    if _carried_to_other(view, previous, held, target):
-        return True
+    other = _carried_to_other(view, previous, held, target)
+    if other:
+        return f"{held} carried to {other}"
     host = _spec(held).fits_on
     if prim is not None and prim.verb == "set_down" and host in view.names:
         # A lid lowered back onto its container's seat when it should go to the table: a
@@ -567,15 +570,20 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
         horizontal, vertical = seat_offset_m(view, held, host)
         lowering = view.pose(held)[0][2] < previous.pose(held)[0][2] - APPROACH_STEP_M
         if horizontal < SEAT_RADIUS_M and -SEATED_M < vertical < INSERTED_M and lowering:
-            return True
+            return f"{held} lowered onto {host}"
     if prim is not None and prim.verb in ("move", "manipulate") and target:
-        # Lowered onto the table away from the target: a set-down instead.
+        # Lowered onto the table away from the target: a set-down instead. A target aimed at
+        # from a distance (the sponge a bottle sprays) is never worked with the held object on
+        # the table, so there the set-down is wrong beside the target too (the arm's set-down
+        # puts it at the free spot nearest the gaze, which is on the target).
         p = view.pose(held)[0]
         d = p - view.pose(target)[0]
         lowering = p[2] < previous.pose(held)[0][2] - APPROACH_STEP_M
         far = np.hypot(d[0], d[1]) > footprint_m(target) + footprint_m(held) + BESIDE_M
-        return bool(lowering and far and p[2] - _table_z(view, held) < ON_TABLE_M + 0.01)
-    return False
+        aimed = not {"contents", "lid_seat"} & set(_spec(target).frames)
+        if lowering and (far or aimed) and p[2] - _table_z(view, held) < ON_TABLE_M + 0.01:
+            return f"{held} lowered onto the table"
+    return ""
 
 
 # Carried this much farther from the intended target than it has been during the intent (m),
@@ -648,15 +656,15 @@ def business_point_local(name: str) -> np.ndarray:
     return np.zeros(3)
 
 
-def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: str) -> bool:
-    """Whether the held object's business end closes in over an object other than
-    ``target`` (and other than what rides on the held object or on the target), faster than
-    on the target and not already over it."""
+def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: str) -> str:
+    """The object other than ``target`` (and other than what rides on the held object or on
+    the target) over which the held object's business end closes in, faster than on the
+    target and not already over it; "" if none."""
     local = _business_local(held)
     point, before = view.point(held, local), previous.point(held, local)
     if target:
         if over_target(view, point, target, ARRIVED_RADIUS_M):
-            return False
+            return ""
         toward_target = _axis_distance_m(previous, before, target) - _axis_distance_m(
             view, point, target
         )
@@ -673,8 +681,8 @@ def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: s
         # Lifted out of it (the rise outpaces the closing in) is leaving, not going to it.
         rising = point[2] - before[2] > toward
         if toward > APPROACH_STEP_M and toward > toward_target and not rising:
-            return True
-    return False
+            return name
+    return ""
 
 
 @functools.cache

@@ -200,7 +200,8 @@ class EventLog:
         if state.vetoes > self._vetoes:
             self._vetoes = state.vetoes
             self.events.append(LoopEvent(t_k, "veto", *self._pair_of(intent),
-                                         detail=f"executing: {self._primitive}"))
+                                         detail=f"executing: {self._primitive}; "
+                                         f"{state.veto_reason}"))
         if bool(out.done) and not self.done:
             self.done, self.done_s = True, t_k
 
