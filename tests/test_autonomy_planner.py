@@ -540,6 +540,32 @@ def test_a_reach_from_a_wound_up_wrist_goes_by_the_home_posture(cap_lifted):
     assert planned_outcome(planner.world, wound, plan).held == "spray_bottle"
 
 
+def test_a_reach_from_low_over_the_table_folds_the_arm_up_before_going_home(cap_lifted):
+    """The closed loop's cleaning sponge (seed 1) after the cap's set-down, the arm stretched
+    low over the table (joint 2 at -1.71 rad, joint 6 at its limit;
+    tests/data/cleaning_sponge_reach_stretched_low.json): no straight transit can be followed,
+    and the way home with all joints at once passed 61 mm into the table even after the rise.
+    The pitch joints go home first (the arm folds up off the table), then the others."""
+    from gaze_autonomy.autonomy.primitives import HOME_STAGES
+
+    planner, _ = cap_lifted
+    low = _loop_state("cleaning_sponge_reach_stretched_low.json")
+    plan = planner.plan(low, PrimitiveRequest("reach", "spray_bottle"))
+    assert isinstance(plan, Plan), plan.reason
+    transit = plan.stages[0].trajectory
+    ends = [np.asarray(seg.at_time(seg.duration)[0]) for seg in transit.segments]
+    home = [k for k, q in enumerate(ends) if np.allclose(q, planner.q_home, atol=1e-6)]
+    assert home, "not by home"
+    pitch = list(HOME_STAGES[1])
+    folded = ends[home[0] - 1]  # where the pitch joints alone were home
+    assert np.allclose(folded[pitch], planner.q_home[pitch], atol=1e-6)
+    others = [j for j in range(7) if j not in pitch]
+    assert np.all(np.abs(folded[others] - planner.q_home[others]) > 0.1)
+    assert check_limits(transit, planner.limits) == []
+    assert plan.min_clearance_m > 0.0
+    assert planned_outcome(planner.world, low, plan).held == "spray_bottle"
+
+
 def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there(cap_lifted):
     """The closed loop's cleaning sponge (seed 1) carried the spray bottle 15 cm from the
     sponge (tests/data/cleaning_sponge_spray_from_15cm.json), where even the 60° tilt aims the

@@ -94,6 +94,11 @@ PATH_CHECK_STEP_RAD = 0.015
 CHAIN_MAX_STEP_RAD = 1.0
 # A transit by the home posture first rises this much along a line (_transit_via_home).
 VIA_HOME_RISE_M = 0.15
+# ...and goes home in joint space: all joints at once, or where that passes into something,
+# the pitch joints first (2, 4 and 6, 0-based 1, 3, 5: the arm folds up off the table), then
+# the others. Stretched low over the table (the cleaning sponge, seed 1: joint 2 at -1.71 rad,
+# joint 6 at its limit) all joints at once passed 61 mm into the table; pitch first, 20 mm clear.
+HOME_STAGES = ((), (1, 3, 5))
 PATH_SAMPLE_S = 0.02
 # Arm links (not the hand) keep this from everything, at IK's goals and along the path
 # between them: the safety monitor's 1 mm and a margin for the tracking error between the
@@ -619,13 +624,29 @@ class PrimitivePlanner:
             segments += up.segments
             clearances.append(c)
             state = up.final
-        home, c_home = self._trajectory(scene, state, [self.q_home], label="transit home")
+        home, c_home = self._joint_space_home(scene, state)
         segments += home.segments
         clearances.append(c_home)
         line = geo.interpolate_poses(scene.X_WG(self.q_home), X_pre, 0.05, np.deg2rad(15.0))
         qs = self._ik_chain(scene, self._transit_goals(frame, line[1:]), self.q_home)
         out, c_line = self._trajectory(scene, home.final, qs, smooth=True, label="transit")
         return JointTrajectory(segments + out.segments), min(*clearances, c_line)
+
+    def _joint_space_home(self, scene, state):
+        """To the home posture in joint space from ``state``, by the first of ``HOME_STAGES``
+        whose path clears: the joints named first go home alone (to rest), then the others.
+        Trajectory and clearance."""
+        reasons = []
+        for first in HOME_STAGES:
+            via = np.array(state.q, dtype=float)
+            via[list(first)] = self.q_home[list(first)]
+            qs = [via, self.q_home] if first else [self.q_home]
+            try:
+                return self._trajectory(scene, state, qs, label="transit home")
+            except _Refuse as e:
+                reasons.append(str(e) if not first else
+                               f"joints {', '.join(str(j + 1) for j in first)} first: {e}")
+        raise _Refuse("; ".join(reasons))
 
     def _transit_over_heights(self, snapshot, p_from, p_to) -> list:
         """Heights (world z of the grasp frame) of a transit's detour: -inf (12 cm up from
