@@ -200,6 +200,29 @@ def test_a_wrong_reach_is_vetoed_after_the_reaction_time(station):
     assert any(s["truth"][3] == w.column("pitcher_lid") for s in after)
 
 
+def test_passing_by_an_object_on_the_way_to_the_intended_one_is_not_wrong():
+    """The closed loop's powdered drink (seed 1): the reach for the pitcher went by the mug
+    (tests/data/powdered_drink_reach_pitcher_past_mug.json), closing in on both alike (0.61
+    and 0.60 mm a step), and the operator vetoed it as a reach for the mug. Heading for
+    another object needs the intended one approached at most half as fast."""
+    import json
+    from pathlib import Path
+
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import WorldView, wrong_action
+
+    d = json.loads((Path(__file__).parent / "data" /
+                    "powdered_drink_reach_pitcher_past_mug.json").read_text())
+    view, previous = (WorldView(v["t_s"], tuple(v["names"]), np.array(v["p_WO"]),
+                                np.array(v["q_WO"]), np.array(v["p_WG"]), np.array(v["q_WG"]),
+                                v["held"]) for v in (d["view"], d["previous"]))
+    mug = previous.nearest_grasp_distance_m("mug") - view.nearest_grasp_distance_m("mug")
+    pitcher = (previous.nearest_grasp_distance_m("pitcher")
+               - view.nearest_grasp_distance_m("pitcher"))
+    assert view.nearest_grasp_distance_m("mug") < 0.1 and 0.9 * mug < pitcher < mug
+    assert wrong_action(Primitive(verb="reach", target="pitcher"), view, previous) == ""
+
+
 def test_the_right_reach_is_not_vetoed(station):
     w = HandWorld(station)
     w.run(2.5)

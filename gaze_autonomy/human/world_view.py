@@ -525,6 +525,11 @@ def _act_seen(subverb: str, progress: Progress, tilt_now_rad: float) -> bool:
 
 # A distance shrinking by more than this between two views counts as an approach (m).
 APPROACH_STEP_M = 2e-4
+# Closing in on another object is heading for it only when the intended one is approached at
+# most this fraction as fast: passing by an object on the way to the intended one closes in
+# on both alike (the powdered drink, seed 1: the reach for the pitcher went by the mug 9 cm
+# from it, closing in 0.61 mm a step on the mug and 0.60 on the pitcher, and was vetoed).
+HEADING_ELSEWHERE_RATIO = 0.5
 
 
 def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | None) -> str:
@@ -549,8 +554,10 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
                 continue
             d = view.nearest_grasp_distance_m(name)
             toward = previous.nearest_grasp_distance_m(name) - d
-            # Closing in on it, faster than on the intended one (passing by does not count).
-            closing = toward > APPROACH_STEP_M and toward > toward_target
+            # Closing in on it, much faster than on the intended one (passing by on the way to
+            # it does not count).
+            closing = (toward > APPROACH_STEP_M
+                       and toward_target < HEADING_ELSEWHERE_RATIO * toward)
             if closing and d < APPROACH_M and d + APPROACH_MARGIN_M < d_target:
                 return (f"closing in on {name} ({d * 1e3:.0f} mm"
                         + (f", {reach_target} {d_target * 1e3:.0f} mm)" if reach_target else ")"))
@@ -680,7 +687,8 @@ def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: s
         toward = _axis_distance_m(previous, before, name) - _axis_distance_m(view, point, name)
         # Lifted out of it (the rise outpaces the closing in) is leaving, not going to it.
         rising = point[2] - before[2] > toward
-        if toward > APPROACH_STEP_M and toward > toward_target and not rising:
+        if (toward > APPROACH_STEP_M and toward_target < HEADING_ELSEWHERE_RATIO * toward
+                and not rising):
             return name
     return ""
 
