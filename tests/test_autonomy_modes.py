@@ -267,3 +267,23 @@ def test_a_vetoed_pair_that_stays_high_is_released_after_veto_max_s():
     fired = [s for s in states if s.mode == Mode.PLANNING]
     assert fired and fired[0].active == REACH_SPOON  # ... until 3 s after the veto
     assert REACH_SPOON not in states[-1].vetoed
+
+
+def test_after_a_primitive_is_done_no_pair_dwells_until_settle_s_has_passed():
+    """A pair high right after the end (the recogniser's window still holds the gaze that went
+    with the primitive just done) starts its dwell only settle_s after the end; an abort
+    (a veto) settles nothing."""
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, settle_s=1.0)
+    executing = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON)
+    (done,) = run([(5.0, {}, {"execution": "finished"})], config, executing)
+    assert done.mode == Mode.DONE and done.done_at_s == 5.0
+    states = run(steady(REACH_MUG, 0.9, 5.01, 7.0), config, done)
+    armed_at = 5.01 + modes(states).index(Mode.ARMED) * DT
+    assert math.isclose(armed_at, 5.0 + 1.0 + 0.2, abs_tol=DT / 2)
+    # The same stream without the settle arms after the dwell alone.
+    states = run(steady(REACH_MUG, 0.9, 5.01, 7.0), CONFIG, done)
+    assert math.isclose(5.01 + modes(states).index(Mode.ARMED) * DT, 5.01 + 0.2, abs_tol=DT / 2)
+    # Vetoed: the next pair may dwell at once.
+    (aborted,) = run([(5.0, {}, {"veto": True})], config, executing)
+    states = run(steady(REACH_MUG, 0.9, 5.01, 7.0), config, aborted)
+    assert math.isclose(5.01 + modes(states).index(Mode.ARMED) * DT, 5.01 + 0.2, abs_tol=DT / 2)

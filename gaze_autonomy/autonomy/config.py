@@ -47,6 +47,9 @@ class ExecutorConfig:
     veto_release_s: float = 1.0
     # ... and at most this long (s), however high it stays: "not that one" speaks for a while.
     veto_max_s: float = 10.0
+    # After a primitive is done no pair starts to dwell for this long (s): a recogniser's
+    # window still holds the gaze that went with the primitive just done (0: at once).
+    settle_s: float = 0.0
     # The recogniser's pairs conditioned on what the arm can do now (``allowable_only``): pairs
     # the world rules out (a reach with a full gripper; move, manipulate or set down with an
     # empty one; a pair not in the affordance table) count as 0 and the rest are divided by
@@ -164,7 +167,7 @@ def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -
     if not isinstance(config.confirm_after_vetoes, int) or config.confirm_after_vetoes < 0:
         fail("confirm_after_vetoes", f"is {config.confirm_after_vetoes!r}; expected an integer "
              ">= 0 (0: never)")
-    for key in ("dwell_s", "veto_release_s", "veto_max_s", "confirm_window_s"):
+    for key in ("dwell_s", "veto_release_s", "veto_max_s", "confirm_window_s", "settle_s"):
         if getattr(config, key) < 0:
             fail(key, f"is {getattr(config, key)}; expected >= 0")
     if not 0.0 < config.joint_velocity_fraction <= 1.0:

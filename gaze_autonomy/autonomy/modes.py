@@ -28,6 +28,12 @@ n vetoes within ``confirm_window_s`` an armed pair waits for the operator's conf
 reach is retargeted) until ``confirm_window_s`` has passed since the last veto
 (:func:`needs_confirm`). Vetoes count only where they act (armed, planning, executing).
 
+After a primitive is done no pair starts to dwell for ``settle_s`` (``ModeState.done_at_s``):
+the recogniser's window (75 steps, 1.25 s) still holds the gaze that went with the primitive
+just done, and a pair read from it fired wrong within a second of the end (41 % of the wrong
+executions in the battery of 3cfc6b6 came within 1.5 s of a primitive's end). Not after an
+abort: a veto wants the next most likely pair at once.
+
 An armed pair the executor cannot plan yet (``ModeInputs.waiting``: a set-down before any
 gaze point on the table) stays armed until it can, instead of being refused and spent.
 
@@ -77,6 +83,8 @@ class ModeState:
     # wait for a confirm after confirm_after_vetoes of them (escalation; -inf: not now).
     veto_times_s: tuple = ()
     confirm_until_s: float = -math.inf
+    # When the last primitive was done (s): no pair starts to dwell for settle_s after it.
+    done_at_s: float = -math.inf
 
 
 @dataclass(frozen=True)
@@ -205,7 +213,7 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
 
     if mode == Mode.EXECUTING:
         if inputs.execution == "finished":
-            return replace(state, mode=Mode.DONE, reason=inputs.execution_reason)
+            return replace(state, mode=Mode.DONE, reason=inputs.execution_reason, done_at_s=t)
         if inputs.execution == "failed":
             return replace(state, mode=Mode.ABORTED, reason=inputs.execution_reason)
         tracked = _track_candidate(state, p, t, config, exclude=state.active)
@@ -241,10 +249,14 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         return replace(tracked, mode=Mode.PLANNING, active=state.candidate, candidate=None,
                        spent=tracked.spent | {state.candidate})
 
-    # IDLE, DONE, ABORTED: wait for a pair to dwell above threshold.
+    # IDLE, DONE, ABORTED: wait for a pair to dwell above threshold (from settle_s after the
+    # last primitive was done at the earliest).
     tracked = _track_candidate(state, p, t, config)
     if inputs.stop:
         return replace(tracked, candidate=None)
+    settled_s = state.done_at_s + config.settle_s
+    if tracked.candidate is not None and tracked.candidate_since_s < settled_s:
+        tracked = replace(tracked, candidate_since_s=settled_s)
     if (tracked.candidate is not None
             and t - tracked.candidate_since_s >= config.dwell_s - 1e-9):
         return replace(tracked, mode=Mode.ARMED)
