@@ -131,6 +131,24 @@ RULES = (
 GRID = {"threshold": (0.5, 0.6, 0.7, 0.8), "dwell_s": (0.25, 0.5, 1.0)}
 
 
+def settled(rows: list[tuple], settle_s: float) -> list[tuple]:
+    """``rows`` with every pair at 0 for ``settle_s`` after each change of the intent (where
+    the recorded world showed the last primitive done): the executor's ``settle_s``, replayed
+    open loop (the replay takes a right fire as done at once, so the executor's own rule,
+    keyed to its primitive's end, would settle after the fire, not after the world's end)."""
+    out, last, changed_s = [], None, -np.inf
+    for t, p, disallowed, intent, idle in rows:
+        if intent != last:
+            last, changed_s = intent, t
+        if t - changed_s < settle_s:
+            p = dict.fromkeys(p, 0.0)
+        out.append((t, p, disallowed, intent, idle))
+    return out
+
+
+SETTLE_S = (0.0, 0.5, 1.0, 1.25, 1.5, 2.0)
+
+
 def calibrated(stream: dict, prior: np.ndarray) -> dict:
     """``stream`` with its pair probabilities calibrated (the adapter's verb-major verb × slot
     order is the card's class order)."""
@@ -143,6 +161,8 @@ def main() -> None:
     ap.add_argument("--model", type=Path, help="the recogniser the streams were recorded "
                     "with (default: models/recogniser_loop), for its class prior")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--only", choices=("grid", "settle"), help="score only the threshold / "
+                    "dwell grid or only the settle times (the other part kept from --out)")
     args = ap.parse_args()
     paths = sorted(args.streams.glob("*.npz"))
     streams = [load_stream(p) for p in paths]
@@ -151,18 +171,27 @@ def main() -> None:
         raise SystemExit(f"--model {model}: the streams were recorded with "
                          f"{sorted({str(s['model']) for s in streams})}")
     prior = load_run(model).require_prior()
-    base, affordances = load_executor_config(), load_affordances()
+    # The executor's own settle would act after each replayed fire: settled() replays it.
+    base, affordances = replace(load_executor_config(), settle_s=0.0), load_affordances()
     results = {"streams": [p.name for p in paths], "model": str(model),
-               "veto_after_s": VETO_AFTER_S, "rules": {}}
+               "veto_after_s": VETO_AFTER_S, "rules": {}, "settle": {}}
+    if args.only and args.out.is_file():
+        results |= {k: v for k, v in json.loads(args.out.read_text()).items()
+                    if k in ("rules", "settle")}
     rows = {False: [prepared(s, affordances) for s in streams],
             True: [prepared(calibrated(s, prior), affordances) for s in streams]}
-    for name, calibrate_it, change in RULES:
+    for name, calibrate_it, change in RULES if args.only != "settle" else ():
         for threshold, dwell in itertools.product(*GRID.values()):
             config = replace(base, **change, threshold=threshold, dwell_s=dwell,
                              hysteresis=min(base.hysteresis, threshold - 0.05))
             key = f"{name} threshold={threshold:g} dwell_s={dwell:g}"
             results["rules"][key] = score(streams, rows[calibrate_it], config)
             print(key, results["rules"][key], flush=True)
+    for settle_s in SETTLE_S if args.only != "grid" else ():
+        # The shipped rule on calibrated output, settling after each end.
+        key = f"calibrated settle_s={settle_s:g}"
+        results["settle"][key] = score(streams, [settled(r, settle_s) for r in rows[True]], base)
+        print(key, results["settle"][key], flush=True)
     write_text_atomic(args.out, json.dumps(results, indent=2) + "\n")
 
 
