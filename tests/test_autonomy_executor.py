@@ -143,6 +143,50 @@ def test_a_new_reach_target_during_the_transit_replans_from_the_moving_command(p
     assert np.linalg.norm(commands[-1][7:]) > 0.01
 
 
+def test_a_reach_whose_target_is_moved_in_the_transit_is_replanned_to_where_it_is(parts):
+    """The battery's nudge fault: the spoon pushed 3 cm while the arm is on its way. The
+    reach is replanned from the moving command (the same pair, not a new trigger) and its
+    pre-grasp follows the spoon; moved 5 mm, it is not."""
+    from pydrake.math import RigidTransform
+
+    from gaze_autonomy.autonomy.executor import TARGET_MOVED_M
+
+    handles, poses, planner = parts
+    spoon = int(handles.object_body("spoon").index())
+
+    def pushed(dxy_m):
+        moved = list(poses)
+        X = poses[spoon]
+        moved[spoon] = RigidTransform(X.rotation(), X.translation() + [*dxy_m, 0.0])
+        return AbstractValue.Make(moved)
+
+    for dxy_m, replans in (((0.03, 0.0), True), ((0.005, 0.0), False)):
+        assert (np.hypot(*dxy_m) > TARGET_MOVED_M) == replans
+        executor, context = make(parts, "reach", "spoon")
+        simulator = Simulator(executor, context)
+        simulator.AdvanceTo(0.6)
+        first = executor.state(context).plan
+        executor.GetInputPort("body_poses").FixValue(context, pushed(dxy_m))
+        t, modes_seen = 0.6, set()
+        while t < 1.0:
+            t += 0.01
+            simulator.AdvanceTo(t)
+            modes_seen.add(mode(executor, context))
+        state = executor.state(context)
+        assert mode(executor, context) == Mode.EXECUTING
+        assert executor.GetOutputPort("current_primitive").Eval(context) == "reach spoon"
+        assert (state.plan is not first) == replans
+        if replans:
+            assert Mode.PLANNING in modes_seen
+            # The new plan ends at a pre-grasp 3 cm along with the spoon.
+            end = [s for s in state.plan.stages if s.trajectory is not None][0].trajectory
+            scene = planner.world.scene("")
+            p_then = first.stages[0].trajectory.final.q
+            shift = scene.X_WG(end.final.q)[:3, 3] - scene.X_WG(p_then)[:3, 3]
+            np.testing.assert_allclose(shift[:2], dxy_m, atol=0.01)
+        assert len(executor.GetOutputPort("records").Eval(context)) == 0
+
+
 @pytest.mark.parametrize("t_retarget_s", [0.2, 0.5])
 def test_a_retarget_while_accelerating_keeps_every_joint_and_the_tool_within_limits(
         parts, t_retarget_s):

@@ -287,3 +287,14 @@ def test_after_a_primitive_is_done_no_pair_dwells_until_settle_s_has_passed():
     (aborted,) = run([(5.0, {}, {"veto": True})], config, executing)
     states = run(steady(REACH_MUG, 0.9, 5.01, 7.0), config, aborted)
     assert math.isclose(5.01 + modes(states).index(Mode.ARMED) * DT, 5.01 + 0.2, abs_tol=DT / 2)
+
+
+def test_a_moved_reach_target_is_replanned_only_in_a_retargetable_stage():
+    executing = ModeState(mode=Mode.EXECUTING, active=REACH_SPOON)
+    (moved,) = run([(2.0, {REACH_SPOON: 0.9}, {"target_moved": True, "retargetable": True})],
+                   state=executing)
+    assert moved.mode == Mode.PLANNING and moved.active == REACH_SPOON and moved.retarget
+    assert moved.reason == "spoon moved: replanned"
+    (late,) = run([(2.0, {REACH_SPOON: 0.9}, {"target_moved": True, "retargetable": False})],
+                  state=executing)
+    assert late.mode == Mode.EXECUTING

@@ -78,6 +78,9 @@ class ExecutorState:
     primitive_start_s: float = 0.0
     records: tuple = ()
     last_refusal: str = ""
+    # The active reach target's pose (4×4) when it was planned: moved by more than
+    # TARGET_MOVED_M / TARGET_MOVED_RAD since, the reach is replanned in its transit.
+    X_WT_planned: np.ndarray | None = None
 
     def __deepcopy__(self, memo):
         # Immutable by convention (every update makes a new one with ``replace``), so a cloned
@@ -91,6 +94,26 @@ class StageInputs:
     q: np.ndarray
     held_index: int
     gripper_width_m: float
+
+
+# A reach's target moved this far (m, rad) since its plan is replanned (in its transit): the
+# grasp tolerates less (a 3 cm nudge, the battery's fault, puts the fingers beside a handle).
+TARGET_MOVED_M = 0.01
+TARGET_MOVED_RAD = np.deg2rad(10.0)
+
+
+def target_moved(state: ExecutorState, X_WO: dict) -> bool:
+    """Whether the active reach's target has moved since it was planned."""
+    X_then = state.X_WT_planned
+    if X_then is None or state.plan is None:
+        return False
+    X_now = X_WO.get(state.plan.request.target)
+    if X_now is None:
+        return False
+    if np.linalg.norm(X_now[:3, 3] - X_then[:3, 3]) > TARGET_MOVED_M:
+        return True
+    c = (np.trace(X_then[:3, :3].T @ X_now[:3, :3]) - 1.0) / 2.0
+    return bool(np.arccos(np.clip(c, -1.0, 1.0)) > TARGET_MOVED_RAD)
 
 
 def commanded(state: ExecutorState, t_s: float) -> JointState:
@@ -345,8 +368,9 @@ class PrimitiveExecutor(LeafSystem):
                                          plan_ms=result.plan_ms, t_start_s=t, t_end_s=t)
                 state = replace(state, records=state.records + (record,),
                                 last_refusal=result.reason)
-        execution, execution_reason, retargetable = "running", "", False
+        execution, execution_reason, retargetable, moved = "running", "", False, False
         if modes.mode == Mode.EXECUTING and state.plan is not None:
+            moved = target_moved(state, X_WO)
             monitor = dict(state.monitor)
             if state.plan.stages[state.stage].monitored:
                 postconditions.monitor(state.plan.post,
@@ -360,13 +384,15 @@ class PrimitiveExecutor(LeafSystem):
             t_s=t, probabilities=probabilities, confirm=bool(buttons[0]), veto=bool(buttons[1]),
             stop=bool(buttons[2] or safety_stop), plan_ok=plan_ok, plan_reason=plan_reason,
             execution=execution, execution_reason=execution_reason, retargetable=retargetable,
-            disallowed=self._disallowed(probabilities, held),
+            target_moved=moved, disallowed=self._disallowed(probabilities, held),
             waiting=self._waiting(context, modes, held),
         ), self._config)
         state = replace(state, modes=new_modes)
 
         if modes.mode == Mode.PLANNING and new_modes.mode == Mode.EXECUTING:
-            state = replace(state, plan=plan, monitor=(), primitive_start_s=t)
+            X_WT = X_WO.get(plan.request.target) if plan.request.verb == "reach" else None
+            state = replace(state, plan=plan, monitor=(), primitive_start_s=t,
+                            X_WT_planned=X_WT)
             state = start_stage(state, 0, t, self._object_index)
         elif modes.mode == Mode.EXECUTING and new_modes.mode == Mode.DONE:
             met, detail = postconditions.check(state.plan.post,

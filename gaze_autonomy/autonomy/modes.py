@@ -9,6 +9,9 @@ above threshold re-plans it (``retarget``; not in confirm mode). A pair that fir
 ``threshold - hysteresis`` before it can fire again, so a steady high probability triggers
 a primitive once.
 
+A reach whose target moves while it is still in its approach transit (``target_moved``) is
+replanned the same way, to where the target is now.
+
 A veto says "not that one": with ``renormalise_after_veto`` the vetoed pair counts as 0 until
 its probability has stayed below ``threshold - hysteresis`` for ``veto_release_s`` (or for
 ``veto_max_s`` at most, however high it stays: a veto of the intended pair by mistake locked it
@@ -103,6 +106,9 @@ class ModeInputs:
     execution_reason: str = ""
     # Whether the running stage may be replanned toward a new reach target.
     retargetable: bool = False
+    # The active reach's target has moved since it was planned (a knock of the table): in a
+    # retargetable stage the reach is replanned to where it is now.
+    target_moved: bool = False
     # Pairs the world rules out now (used with ``allowable_only``).
     disallowed: frozenset = frozenset()
     # Armed pairs that cannot be planned yet and wait (a set-down before the gaze has met the
@@ -217,6 +223,9 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         if inputs.execution == "failed":
             return replace(state, mode=Mode.ABORTED, reason=inputs.execution_reason)
         tracked = _track_candidate(state, p, t, config, exclude=state.active)
+        if inputs.target_moved and inputs.retargetable and state.active is not None:
+            return replace(tracked, mode=Mode.PLANNING, retarget=True,
+                           reason=f"{state.active[1]} moved: replanned")
         new = tracked.candidate
         # In confirm mode nothing moves unconfirmed: no retarget (the operator is shown the
         # running pair, not the new one, and would have to veto and confirm instead).

@@ -27,6 +27,7 @@ EVENT_KINDS = (
     "primitive",  # the executor reported a primitive (outcome, post_condition_met)
     "veto",  # the operator pressed veto
     "retarget",  # the executor replanned a reach to another target
+    "replan",  # the executor replanned a reach to its own target, moved (the nudge)
     "ik_failure",  # a plan refused for an IK reason
     "safety_violation",  # the monitor counted a violation (detail: its kind)
     "drop",  # a held object left the gripper outside a release
@@ -110,6 +111,7 @@ class LoopRun:
         d["false_triggers_idle"] = self.false_triggers_idle
         d["vetoes"] = self.count("veto")
         d["retargets"] = self.count("retarget")
+        d["replans"] = self.count("replan")
         d["ik_failures"] = self.count("ik_failure")
         d["safety_violations"] = self.count("safety_violation")
         d["drops"] = self.count("drop")

@@ -222,7 +222,12 @@ class EventLog:
         mode = Mode(int(self._ex_ports["mode"].Eval(ctx)[0]))
         text = self._ex_ports["current_primitive"].Eval(ctx)
         t_update = math.floor(t / self._period_s + 1e-6) * self._period_s
-        if mode == Mode.PLANNING and (self._mode != Mode.PLANNING or text != self._primitive):
+        if (mode == Mode.PLANNING and self._mode == Mode.EXECUTING
+                and text.split(" (")[0] == self._primitive.split(" (")[0]):
+            words = text.split()
+            self.events.append(LoopEvent(t_update, "replan", words[0], words[1],
+                                         detail=state.modes.reason))
+        elif mode == Mode.PLANNING and (self._mode != Mode.PLANNING or text != self._primitive):
             self._log_trigger(t_update, text, retarget=self._mode == Mode.EXECUTING)
         if (mode, text) != (self._mode, self._primitive):
             self.status.append((t_update, f"{mode.name.lower()}: {text}" if text
