@@ -368,6 +368,27 @@ def cap_lifted():
     return planner, snapshot
 
 
+def test_a_lid_held_on_its_seat_is_let_go_there_not_carried_off(cap_lifted):
+    """The closed loop's cleaning sponge: a wrong reach grasped the cap screwed on the bottle
+    and the set-down carried it off (its dip tube through the bottle's neck; joint 7 0.083
+    rad behind its command, a monitored stop). A set-down of a lid on its seat lets it go
+    there and retreats; its post-condition is the lid seated and released."""
+    planner, _ = cap_lifted
+    start = planner.world.initial_snapshot()
+    grasped = planned_outcome(planner.world, start, planner.plan(
+        start, PrimitiveRequest("reach", "spray_bottle_cap")))
+    assert grasped.held == "spray_bottle_cap"
+    assert planner._seated(grasped, "spray_bottle_cap", "spray_bottle")
+    gaze = np.array([0.5, 0.2, planner.table_z])
+    plan = planner.plan(grasped, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+    assert isinstance(plan, Plan), plan.reason
+    assert [s.label for s in plan.stages] == ["release", "retreat"]
+    assert (plan.post.kind, plan.post.target, plan.post.params) == (
+        "seated", "spray_bottle", {"released": True})
+    after = planned_outcome(planner.world, grasped, plan)
+    assert after.held == "" and planner._seated(after, "spray_bottle_cap", "spray_bottle")
+
+
 def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it(cap_lifted):
     """The closed loop's cleaning sponge: the ray past the small lifted cap met the table's
     far end (1.1 m from the arm's shoulder), every spot near it was out of reach, and 96 IK
@@ -564,6 +585,23 @@ def test_a_reach_from_low_over_the_table_folds_the_arm_up_before_going_home(cap_
     assert check_limits(transit, planner.limits) == []
     assert plan.min_clearance_m > 0.0
     assert planned_outcome(planner.world, low, plan).held == "spray_bottle"
+
+
+def test_a_grasp_the_straight_transit_winds_out_of_reach_goes_by_home(cap_lifted):
+    """The closed loop's cleaning sponge, the cap set down beside the bottle
+    (tests/data/cleaning_sponge_reach_cap_wound.json): the straight transit and approach wind
+    joint 5 to its limit (2π) and the grasp misses its orientation; the reach goes by the home
+    posture, and from there over the bottle where the straight line passes an arm link 1.5 mm
+    from it."""
+    planner, _ = cap_lifted
+    wound = _loop_state("cleaning_sponge_reach_cap_wound.json")
+    plan = planner.plan(wound, PrimitiveRequest("reach", "spray_bottle_cap"))
+    assert isinstance(plan, Plan), plan.reason
+    assert planner._by_home(plan.stages[0].trajectory)
+    for stage in plan.stages:
+        if stage.trajectory is not None:
+            assert check_limits(stage.trajectory, planner.limits) == [], stage.label
+    assert planned_outcome(planner.world, wound, plan).held == "spray_bottle_cap"
 
 
 def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there(cap_lifted):

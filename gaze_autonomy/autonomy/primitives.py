@@ -538,17 +538,22 @@ class PrimitivePlanner:
                                           arm_link_min_distance_m=ARM_LINK_CLEARANCE_M),
                          snapshot.q, snapshot.q)
                 transit, c1 = self._reach_transit(scene, snapshot, start, X_pre, frame)
-                q_pre = transit.final.q
-                line = geo.interpolate_poses(X_pre, X_WF, 0.02)
-                approach = self._ik_chain(scene, self._pose_goals(
-                    f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
-                    tol_rad=PRE_GRASP_TOL_RAD) + [
-                    pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
-                              tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M,
-                              arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)],
-                    q_pre)
-                approach_traj, c2 = self._trajectory(scene, transit.final, approach,
-                                                     smooth=True, label="approach")
+                try:
+                    approach_traj, c2 = self._approach(scene, transit.final, X_pre, X_WF, frame)
+                except _Refuse as e:
+                    if self._by_home(transit):
+                        raise
+                    # A straight transit may leave a continuous joint wound to its limit
+                    # (joint 5 at 2π), where the grasp cannot be met: by the home posture
+                    # the approach starts unwound (closed loop, cleaning sponge, the cap
+                    # set down beside the bottle).
+                    try:
+                        transit, c1 = self._transit_via_home(scene, snapshot, start, X_pre,
+                                                              frame)
+                        approach_traj, c2 = self._approach(scene, transit.final, X_pre, X_WF,
+                                                           frame)
+                    except _Refuse as e_home:
+                        raise _Refuse(f"{e}; via home: {e_home}") from None
             except _Refuse as e:
                 reasons.append(f"{frame}: {e}")
                 continue
@@ -562,11 +567,42 @@ class PrimitivePlanner:
                         min(c1, c2))
         raise _Refuse(f"reach {target}: " + "; ".join(reasons))
 
+    def _approach(self, scene, at_pre: JointState, X_pre, X_WF, frame):
+        """From the pre-grasp along the grasp frame's axis onto the grasp (IK every 2 cm,
+        the grasp itself within GRASP_TOL_RAD). Trajectory and clearance."""
+        line = geo.interpolate_poses(X_pre, X_WF, 0.02)
+        approach = self._ik_chain(scene, self._pose_goals(
+            f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
+            tol_rad=PRE_GRASP_TOL_RAD) + [
+            pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
+                      tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M,
+                      arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)],
+            at_pre.q)
+        return self._trajectory(scene, at_pre, approach, smooth=True, label="approach")
+
+    def _by_home(self, trajectory) -> bool:
+        """Whether ``trajectory`` rests at the home posture on its way (_transit_via_home)."""
+        return any(np.allclose(seg.at_time(seg.duration)[0], self.q_home, atol=1e-9)
+                   for seg in trajectory.segments)
+
     def _reach_transit(self, scene, snapshot, start, X_pre, frame):
         """To the pre-grasp along straight lines of the gripper (IK every 5 cm, each seeded by
         the last, so the elbow keeps its side and clears the person's head): directly, or
         where that line cannot be followed, up 12 cm, over, and down onto it; or, where that
         is not high enough for what stands on the way, over it (``TRANSIT_OVER_TOP_M``)."""
+        try:
+            return self._line_routes(scene, snapshot, start, X_pre, frame)
+        except _Refuse as e:
+            reasons = [str(e)]
+        try:
+            return self._transit_via_home(scene, snapshot, start, X_pre, frame)
+        except _Refuse as e:
+            reasons.append(f"via home: {e}")
+        raise _Refuse("transit: " + "; ".join(reasons))
+
+    def _line_routes(self, scene, snapshot, start, X_pre, frame):
+        """The straight routes of ``_reach_transit`` from ``start``: the first that can be
+        followed, or a refusal with each one's reason. Trajectory and clearance."""
         X_now = scene.X_WG(start.q)
         routes = [[X_now, X_pre]]
         for z_over in self._transit_over_heights(snapshot, X_now[:3, 3], X_pre[:3, 3]):
@@ -583,11 +619,7 @@ class PrimitivePlanner:
                 return self._trajectory(scene, start, qs, smooth=True, label="transit")
             except _Refuse as e:
                 reasons.append(str(e))
-        try:
-            return self._transit_via_home(scene, start, X_pre, frame)
-        except _Refuse as e:
-            reasons.append(f"via home: {e}")
-        raise _Refuse("transit: " + "; ".join(reasons))
+        raise _Refuse("; ".join(reasons))
 
     def _transit_goals(self, frame, line):
         """IK goals of a transit along ``line`` (gripper poses): loose vias, then the
@@ -597,22 +629,23 @@ class PrimitivePlanner:
         return goals + self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
                                         TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
 
-    def _transit_via_home(self, scene, start, X_pre, frame):
+    def _transit_via_home(self, scene, snapshot, start, X_pre, frame):
         """Up ``VIA_HOME_RISE_M`` along a line (or not, where that cannot be followed), back to
         the home posture in joint space (the empty gripper; to rest there), then the straight
-        line from there to the pre-grasp: where no line from the arm's posture can be followed
+        routes from there to the pre-grasp (``_line_routes``: directly, or up and over what
+        stands on the way): where no line from the arm's posture can be followed
         without a branch jump (a wrist wound up by a screw, an elbow on the other side), the
         home posture starts one that can. The rise first: from low over the table the
         joint-space way home passed 98.7 mm into it. Trajectory and clearance."""
         reasons = []
         for rise in (VIA_HOME_RISE_M, 0.0):
             try:
-                return self._via_home(scene, start, X_pre, frame, rise)
+                return self._via_home(scene, snapshot, start, X_pre, frame, rise)
             except _Refuse as e:
                 reasons.append(f"rising {rise * 100:.0f} cm: {e}")
         raise _Refuse("; ".join(reasons))
 
-    def _via_home(self, scene, start, X_pre, frame, rise):
+    def _via_home(self, scene, snapshot, start, X_pre, frame, rise):
         segments, clearances, state = [], [], start
         if rise > 0:
             X_now = scene.X_WG(start.q)
@@ -627,9 +660,7 @@ class PrimitivePlanner:
         home, c_home = self._joint_space_home(scene, state)
         segments += home.segments
         clearances.append(c_home)
-        line = geo.interpolate_poses(scene.X_WG(self.q_home), X_pre, 0.05, np.deg2rad(15.0))
-        qs = self._ik_chain(scene, self._transit_goals(frame, line[1:]), self.q_home)
-        out, c_line = self._trajectory(scene, home.final, qs, smooth=True, label="transit")
+        out, c_line = self._line_routes(scene, snapshot, home.final, X_pre, frame)
         return JointTrajectory(segments + out.segments), min(*clearances, c_line)
 
     def _joint_space_home(self, scene, state):
@@ -809,6 +840,9 @@ class PrimitivePlanner:
     # --- set down -----------------------------------------------------------------------------
     def _plan_set_down(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> Plan:
         held = snapshot.held
+        host = object_spec(held).fits_on
+        if host in snapshot.object_poses_W and self._seated(snapshot, held, host):
+            return self._let_go_on_seat(snapshot, request, held, host)
         gaze = request.gaze_point_W
         if gaze is None or not np.all(np.isfinite(np.asarray(gaze, dtype=float))):
             raise _Refuse("set_down: no gaze point on the table")
@@ -861,6 +895,23 @@ class PrimitivePlanner:
                 return Plan(request, "", held, stages, post, 0, clearance)
         raise _Refuse(f"set_down: none of the {len(spots)} free (spot, turn) candidates near "
                       "the gaze point could be reached: " + "; ".join(reasons[:3]))
+
+    def _let_go_on_seat(self, snapshot, request, held, host) -> Plan:
+        """A set-down of a lid held on its container's seat (a cap grasped where it is screwed
+        on, by a wrong reach): it is let go where it is and the gripper retreats. Carried off
+        to the table it would drag a screwed cap's thread or an inserted dip tube through the
+        container (closed loop, cleaning sponge: joint 7 0.083 rad behind its command, a
+        monitored stop); taking it off is the open's, unscrew's and lift's work."""
+        scene = self.world.posed(snapshot)
+        start = self._start_state(snapshot)
+        if np.any(start.v != 0.0):
+            raise _Refuse(f"set_down: {held} is on {host}'s seat and the arm is moving")
+        retreat = self._retreat(scene, start, snapshot)
+        stages = [Stage("release", "release", None, GRIPPER_STROKE_M,
+                        timeout_s=RELEASE_TIMEOUT_S),
+                  Stage("retreat", "motion", retreat, GRIPPER_STROKE_M)]
+        post = PostCondition("seated", held, host, {"released": True})
+        return Plan(request, "", held, stages, post, 0, scene.clearance_m(start.q))
 
     def _on_table(self, p_xy, margin):
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - margin
