@@ -298,3 +298,26 @@ def test_a_moved_reach_target_is_replanned_only_in_a_retargetable_stage():
     (late,) = run([(2.0, {REACH_SPOON: 0.9}, {"target_moved": True, "retargetable": False})],
                   state=executing)
     assert late.mode == Mode.EXECUTING
+
+
+def test_a_pair_vetoed_again_is_held_off_twice_as_long_until_a_primitive_is_done():
+    """Closed loop, cleaning sponge: a wrong "reach spray_bottle" fired again each time its
+    10 s hold ran out, six times. Vetoed a second time since the last primitive was done, a
+    pair is held off for 2 · veto_max_s; a done primitive starts the count again."""
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, veto_max_s=3.0)
+    state = ModeState(mode=Mode.EXECUTING, active=REACH_MUG, spent=frozenset({REACH_MUG}))
+    (state,) = run([(1.0, {REACH_MUG: 0.9}, {"veto": True})], config, state=state)
+    states = run(steady(REACH_MUG, 0.9, 1.01, 4.5), config, state=state)
+    refired = next(s for s in states if s.mode == Mode.PLANNING)
+    assert dict(refired.veto_counts) == {REACH_MUG: 1}
+    (executing,) = run([(4.5, {REACH_MUG: 0.9}, {"plan_ok": True})], config, state=refired)
+    (state,) = run([(5.0, {REACH_MUG: 0.9}, {"veto": True})], config, state=executing)
+    assert dict(state.veto_counts) == {REACH_MUG: 2}
+    states = run(steady(REACH_MUG, 0.9, 5.01, 10.9), config, state=state)
+    assert Mode.PLANNING not in modes(states)  # 6 s, not 3
+    states = run(steady(REACH_MUG, 0.9, 10.9, 11.5), config, state=states[-1])
+    assert any(s.mode == Mode.PLANNING for s in states)
+    (done,) = run([(12.0, {}, {"execution": "finished"})], config,
+                  state=ModeState(mode=Mode.EXECUTING, active=REACH_SPOON,
+                                  veto_counts=((REACH_MUG, 2),)))
+    assert done.veto_counts == ()

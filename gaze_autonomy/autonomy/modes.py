@@ -15,7 +15,9 @@ replanned the same way, to where the target is now.
 A veto says "not that one": with ``renormalise_after_veto`` the vetoed pair counts as 0 until
 its probability has stayed below ``threshold - hysteresis`` for ``veto_release_s`` (or for
 ``veto_max_s`` at most, however high it stays: a veto of the intended pair by mistake locked it
-out while the operator kept looking at it, and every other pair was vetoed in turn), and the
+out while the operator kept looking at it, and every other pair was vetoed in turn; twice as
+long for each time the same pair was vetoed since the last primitive was done: a wrong
+"reach spray_bottle" fired again every 18 s after its 10 s hold, six times), and the
 other pairs are divided by 1 - its probability (:func:`given_not`), so the next most likely
 pair can fire: a recogniser that splits a lid and the pitcher it sits on 53 / 47 fires the
 first, is vetoed, and the second becomes ~1. (Released at the first dip below the band, a
@@ -80,6 +82,9 @@ class ModeState:
     vetoed_below_since: tuple = ()
     # ((pair, t), …): when each vetoed pair was vetoed (released after veto_max_s at most).
     vetoed_at: tuple = ()
+    # ((pair, n), …): how often each pair was vetoed since the last primitive was done; its
+    # hold lasts veto_max_s · 2^(n-1) at most.
+    veto_counts: tuple = ()
     retarget: bool = False
     reason: str = ""
     # Times (s) of the vetoes within the last confirm_window_s, and until when armed pairs
@@ -158,6 +163,14 @@ def _stamped(state: ModeState, vetoed, t_s: float) -> tuple:
     return tuple(sorted(at.items()))
 
 
+def _counted(state: ModeState, vetoed) -> tuple:
+    """``state.veto_counts`` with one more veto of each pair in ``vetoed``."""
+    counts = dict(state.veto_counts)
+    for k in vetoed:
+        counts[k] = counts.get(k, 0) + 1
+    return tuple(sorted(counts.items()))
+
+
 def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig,
                      exclude=None) -> ModeState:
     """Updates the dwelling candidate and the spent and vetoed sets from the probabilities."""
@@ -166,7 +179,9 @@ def _track_candidate(state: ModeState, p: dict, t: float, config: ExecutorConfig
     # after veto_max_s however high it stays (then it may fire again at once: not spent).
     since = dict(state.vetoed_below_since)
     at = dict(state.vetoed_at)
-    expired = {k for k in state.vetoed if t - at.get(k, t) >= config.veto_max_s - 1e-9}
+    counts = dict(state.veto_counts)
+    expired = {k for k in state.vetoed
+               if t - at.get(k, t) >= config.veto_max_s * 2 ** (counts.get(k, 1) - 1) - 1e-9}
     spent = frozenset(k for k in state.spent if p.get(k, 0.0) >= low and k not in expired)
     vetoed, below = set(), {}
     for k in state.vetoed:
@@ -207,7 +222,9 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         vetoed = state.vetoed | ({state.active} if inputs.veto and state.active else set())
         aborted = replace(state, mode=Mode.ABORTED, reason=f"{why} pressed", retarget=False,
                           candidate=None, vetoed=frozenset(vetoed),
-                          vetoed_at=_stamped(state, vetoed, t))
+                          vetoed_at=_stamped(state, vetoed, t),
+                          veto_counts=_counted(state, {state.active} & vetoed
+                                               if inputs.veto else ()))
         return _with_veto(aborted, t, config) if inputs.veto else aborted
 
     if mode == Mode.PLANNING:
@@ -219,7 +236,8 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
 
     if mode == Mode.EXECUTING:
         if inputs.execution == "finished":
-            return replace(state, mode=Mode.DONE, reason=inputs.execution_reason, done_at_s=t)
+            return replace(state, mode=Mode.DONE, reason=inputs.execution_reason, done_at_s=t,
+                           veto_counts=())
         if inputs.execution == "failed":
             return replace(state, mode=Mode.ABORTED, reason=inputs.execution_reason)
         tracked = _track_candidate(state, p, t, config, exclude=state.active)
@@ -247,6 +265,7 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
             vetoed = tracked.vetoed | (dropped if inputs.veto else set())
             idle = replace(tracked, mode=Mode.IDLE, candidate=None, spent=frozenset(spent),
                            vetoed=frozenset(vetoed), vetoed_at=_stamped(tracked, vetoed, t),
+                           veto_counts=_counted(tracked, dropped if inputs.veto else ()),
                            reason="veto pressed" if inputs.veto else "stop pressed")
             return _with_veto(idle, t, config) if inputs.veto else idle
         if tracked.candidate != state.candidate:

@@ -39,7 +39,10 @@ veto_release_s: 1.0
 # veto of the intended "reach pitcher" (the operator's, 2.7 s into the reach; why it judged the
 # reach wrong is not known yet) locked it out for 300 s while the operator kept looking at the
 # pitcher, and the reaches of everything beside it were fired and vetoed in turn, 99 times
-# (powdered drink, recogniser, seed 1).
+# (powdered drink, recogniser, seed 1). (That veto was the operator's mistake: the reach passed
+# the mug on its way, since fixed in world_view.wrong_action.) Twice as long for each further
+# veto of the same pair since the last primitive was done: a wrong "reach spray_bottle" fired
+# again each time its hold ran out, six times (cleaning sponge, recogniser, seed 0).
 veto_max_s: 10.0
 # Condition the pairs on what the gripper's content and the affordance table allow now
 # (P(pair | allowable)). Off: replayed on closed-loop streams it fires the intended pair about
