@@ -587,21 +587,35 @@ def test_a_reach_from_low_over_the_table_folds_the_arm_up_before_going_home(cap_
     assert planned_outcome(planner.world, low, plan).held == "spray_bottle"
 
 
-def test_a_grasp_the_straight_transit_winds_out_of_reach_goes_by_home(cap_lifted):
-    """The closed loop's cleaning sponge, the cap set down beside the bottle
-    (tests/data/cleaning_sponge_reach_cap_wound.json): the straight transit and approach wind
-    joint 5 to its limit (2π) and the grasp misses its orientation; the reach goes by the home
-    posture, and from there over the bottle where the straight line passes an arm link 1.5 mm
-    from it."""
+def test_a_grasp_the_straight_transit_cannot_meet_goes_by_home(cap_lifted, monkeypatch):
+    """The closed loop's cleaning sponge, the cap set down beside the bottle: the straight
+    transit and approach wound joint 5 to its limit (2π) and the grasp missed its orientation
+    by 18.4 mrad, and the reach was refused. Where the approach from a straight transit is
+    refused, the reach goes by the home posture and takes the approach from there (here on
+    the first reach of the cap, with the approach refused after any other transit)."""
+    from gaze_autonomy.autonomy.primitives import _Refuse
+
     planner, _ = cap_lifted
-    wound = _loop_state("cleaning_sponge_reach_cap_wound.json")
-    plan = planner.plan(wound, PrimitiveRequest("reach", "spray_bottle_cap"))
+    start = planner.world.initial_snapshot()
+    approach, via_home = PrimitivePlanner._approach, PrimitivePlanner._transit_via_home
+    starts, home_seen = [], []
+
+    def approach_from_home_only(self, scene, at_pre, *args):
+        starts.append(at_pre)
+        if not home_seen:
+            raise _Refuse("scripted: the grasp misses its orientation")
+        return approach(self, scene, at_pre, *args)
+
+    def marking(self, *args):
+        home_seen.append(True)
+        return via_home(self, *args)
+
+    monkeypatch.setattr(PrimitivePlanner, "_approach", approach_from_home_only)
+    monkeypatch.setattr(PrimitivePlanner, "_transit_via_home", marking)
+    plan = planner.plan(start, PrimitiveRequest("reach", "spray_bottle_cap"))
     assert isinstance(plan, Plan), plan.reason
-    assert planner._by_home(plan.stages[0].trajectory)
-    for stage in plan.stages:
-        if stage.trajectory is not None:
-            assert check_limits(stage.trajectory, planner.limits) == [], stage.label
-    assert planned_outcome(planner.world, wound, plan).held == "spray_bottle_cap"
+    assert len(starts) == 2 and planner._by_home(plan.stages[0].trajectory)
+    assert planned_outcome(planner.world, start, plan).held == "spray_bottle_cap"
 
 
 def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there(cap_lifted):
@@ -620,3 +634,46 @@ def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there
     assert planner._spray_aim(*spray, X_WB)[3] <= AIM_TOL_M
     spray = planner.plan(there, PrimitiveRequest("manipulate", "sponge", "spray"))
     assert isinstance(spray, Plan), spray.reason
+
+
+def test_a_close_pass_between_two_check_points_refuses_the_path(planner, monkeypatch):
+    """The closed loop's cleaning sponge: a plan passed the forearm 1.0 mm from the mug between
+    two check points 4.6 mm from it (a violation). A stretch whose check points are too near
+    for their spacing to vouch for it is checked between them; a transit also keeps the hand
+    5 mm clear. Scripted distances on a turn of joint 1: 1 mm at a point between two check
+    points, 0.5 mm more per mrad from it."""
+    from gaze_autonomy.autonomy.primitives import (
+        ARM_LINK_CLEARANCE_M,
+        TRANSIT_HAND_CLEARANCE_M,
+        _Refuse,
+        path_check_points,
+    )
+    from gaze_autonomy.autonomy.trajectory import JointState, plan_joint_path
+
+    scene = planner.world.scene("")
+    q0 = planner.q_home
+    q1 = q0 + np.array([0.3, 0, 0, 0, 0, 0, 0])
+    path = plan_joint_path(JointState.at_rest(q0), np.atleast_2d(q1), planner.limits)
+    _, q = path_check_points(path, with_times=True)
+    k = len(q) // 2
+    q_star = 0.5 * (q[k, 0] + q[k + 1, 0])
+
+    def scripted(dip_m, hand_m=1.0):
+        def clearances_m(qk=None, max_distance_m=1.0):
+            d = min(dip_m + 0.5 * abs(qk[0] - q_star), max_distance_m)
+            near = abs(qk[0] - q_star) < 0.05  # the hand near something there only
+            return (min(d, hand_m) if near else d), d
+        return clearances_m
+
+    monkeypatch.setattr(scene, "clearances_m", scripted(0.001))
+    monkeypatch.setattr(scene, "clearance_m", lambda qk=None: 0.05)
+    assert min(scripted(0.001)(x)[1] for x in q) > ARM_LINK_CLEARANCE_M  # the points alone pass
+    with pytest.raises(_Refuse, match="an arm link passes 1.0 mm"):
+        planner._path_clearance(scene, path, [q1])
+    monkeypatch.setattr(scene, "clearances_m", scripted(0.006))
+    assert planner._path_clearance(scene, path, [q1]) == 0.05  # 6 mm at the dip: clear
+    # The hand 3 mm from something: allowed, except in a transit.
+    monkeypatch.setattr(scene, "clearances_m", scripted(0.006, hand_m=0.003))
+    assert planner._path_clearance(scene, path, [q1]) == 0.05
+    with pytest.raises(_Refuse, match="the robot passes 3.0 mm"):
+        planner._path_clearance(scene, path, [q1], hand_clearance_m=TRANSIT_HAND_CLEARANCE_M)

@@ -108,6 +108,21 @@ PATH_SAMPLE_S = 0.02
 # grasp of the spray bottle after the cap's set-down missed its orientation by 0.7 mrad (the
 # links pushed 8 mm off), and a screw right after an insert passed 5.8 mm from the bottle.
 ARM_LINK_CLEARANCE_M = 0.004
+# Transits (free space, the empty gripper) keep the whole robot, the hand included, this far
+# from everything (elsewhere the hand may touch what it works with): the closed loop's
+# retargeted reach brushed the spray bottle with a finger bar (planned 1.2 mm) and pushed it,
+# stalling joint 7 (0.081 rad behind its command, a monitored stop).
+TRANSIT_HAND_CLEARANCE_M = 0.005
+# Between two check points a robot point moves at most its link frame's displacement plus the
+# link's rotation times its reach (m): the Gen3's links reach <= 0.25 m from their frames, the
+# bracelet with the gripper 0.22 m, a held object adds <= 0.30 m. A stretch whose check points
+# are nearer than the clearance kept plus half that bound is split, until the bound is below
+# PATH_REFINE_M: the check points alone (a joint 0.015 rad apart, ~1 cm of the forearm) let a
+# plan pass the forearm 1.0 mm from the mug between two points 4.6 mm from it (a violation).
+LINK_REACH_M = 0.25
+HAND_REACH_M = 0.22
+HELD_REACH_M = 0.30
+PATH_REFINE_M = 0.001
 SET_DOWN_LIFT_M = 0.003      # release height of a set-down object above the table top
 # IK clearance of the set-down pose (the held object may touch the table).
 SET_DOWN_GOAL_CLEARANCE_M = 0.001
@@ -386,8 +401,9 @@ class PrimitivePlanner:
         return np.array(vias).reshape(-1, 7)
 
     def _trajectory(self, scene, start: JointState, qs, smooth=False, ignore=(),
-                    label="motion"):
-        """Ruckig through ``qs``, re-timed for the tool speed, checked for penetration."""
+                    label="motion", transit=False):
+        """Ruckig through ``qs``, re-timed for the tool speed, checked for penetration (and,
+        a ``transit``, for the hand within ``TRANSIT_HAND_CLEARANCE_M`` of anything)."""
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
 
         def plan(limits):
@@ -406,29 +422,76 @@ class PrimitivePlanner:
             raise _Refuse(f"{label}: joint_{joint + 1} would move at "
                           f"{np.max(np.abs(v[:, joint])):.2f} rad/s from the current motion "
                           f"(the planner keeps {braking_velocity_bound(self.limits)[joint]:.2f})")
-        clearance = self._path_clearance(scene, trajectory, qs, ignore)
+        clearance = self._path_clearance(
+            scene, trajectory, qs, ignore, TRANSIT_HAND_CLEARANCE_M if transit else None)
         if clearance < -PATH_PENETRATION_M:
             raise _Refuse(f"{label}: the path passes {-clearance * 1e3:.1f} mm into something")
         return trajectory, clearance
 
-    def _path_clearance(self, scene, trajectory, waypoints, ignore=()):
+    def _path_clearance(self, scene, trajectory, waypoints, ignore=(), hand_clearance_m=None):
         """The path's clearance: signed distance at its waypoints, and minus the deepest
         penetration found along it; arm links closer than ``ARM_LINK_CLEARANCE_M`` to
-        anything refuse it. One distance query per check point (``path_check_points``)."""
-        q = path_check_points(trajectory)
+        anything refuse it, and so does the whole robot closer than ``hand_clearance_m``
+        (None: the hand may touch), or than where it starts if that is nearer. The check
+        points (``path_check_points``) and, where they are too near for their spacing to
+        vouch for the stretch between them (``_motion_bound_m``), points between them."""
+        t, q = path_check_points(trajectory, with_times=True)
+        need_all = -np.inf if hand_clearance_m is None else hand_clearance_m
         # The pairs in contact on purpose filtered in SceneGraph itself for the whole path
         # (≈ 1 ms to apply and remove): dropped only from the results, a spoon rolled in a mug
         # made every query measure its box pairs with the mug's.
         with scene.ignoring(ignore), scene.drake_filtered():
-            found = np.array([scene.clearances_m(qk, ARM_LINK_CLEARANCE_M) for qk in q])
-            depth = -float(np.min(found[:, 0]))
-            if depth > 0.0:
-                return -depth
-            arm = float(np.min(found[:, 1]))
-            if arm < ARM_LINK_CLEARANCE_M:
-                raise _Refuse(f"an arm link passes {arm * 1e3:.1f} mm from something (the "
+            bound = self._motion_bound_m(scene, q)
+            query_m = (max(ARM_LINK_CLEARANCE_M, hand_clearance_m or 0.0)
+                       + 0.5 * float(np.max(bound, initial=0.0)) + PATH_REFINE_M)
+            found = [scene.clearances_m(qk, query_m) for qk in q]
+            need_all = min(need_all, found[0][0] - PATH_REFINE_M)
+            worst_all = min(d[0] for d in found)
+            worst_arm = min(d[1] for d in found)
+            stack = [(t[k], q[k], found[k], t[k + 1], q[k + 1], found[k + 1], bound[k])
+                     for k in range(len(q) - 1)]
+            keep_all = max(need_all, 0.0)  # no penetration, or the transit's clearance
+
+            def refused():
+                return worst_all < keep_all or worst_arm < ARM_LINK_CLEARANCE_M
+
+            while stack and not refused():
+                ta, qa, da, tb, qb, db, delta = stack.pop()
+                low = 0.5 * delta
+                if delta < PATH_REFINE_M or (min(da[0], db[0]) - low >= keep_all
+                                             and min(da[1], db[1]) - low >= ARM_LINK_CLEARANCE_M):
+                    continue
+                tm = 0.5 * (ta + tb)
+                qm = trajectory.value(trajectory.start_s + tm).q
+                dm = scene.clearances_m(qm, query_m)
+                worst_all, worst_arm = min(worst_all, dm[0]), min(worst_arm, dm[1])
+                b1, b2 = self._motion_bound_m(scene, np.vstack([qa, qm, qb]))
+                stack += [(ta, qa, da, tm, qm, dm, b1), (tm, qm, dm, tb, qb, db, b2)]
+            if worst_all < 0.0 and hand_clearance_m is None:
+                return worst_all
+            if worst_all < min(need_all, 0.0):
+                raise _Refuse(f"the path passes {-worst_all * 1e3:.1f} mm into something")
+            if worst_all < need_all:
+                raise _Refuse(f"the robot passes {worst_all * 1e3:.1f} mm from something (a "
+                              f"transit keeps {hand_clearance_m * 1e3:.0f} mm)")
+            if worst_arm < ARM_LINK_CLEARANCE_M:
+                raise _Refuse(f"an arm link passes {worst_arm * 1e3:.1f} mm from something (the "
                               f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
             return min(self._waypoint_clearance(scene, qk, ignore) for qk in waypoints)
+
+    @staticmethod
+    def _motion_bound_m(scene, q) -> np.ndarray:
+        """(N-1,) a bound on how far any point of the robot (and of what it holds) moves
+        between consecutive joint positions ``q`` (N, 7): per link, its frame's displacement
+        plus its rotation angle times its reach."""
+        _, X_WC = kinematics.link_poses(scene.chain, q)
+        p, R = X_WC[:, :, :3, 3], X_WC[:, :, :3, :3]
+        moved = np.linalg.norm(np.diff(p, axis=0), axis=2)  # (N-1, 7)
+        cos = (np.einsum("nkij,nkij->nk", R[:-1], R[1:]) - 1.0) / 2.0
+        turned = np.arccos(np.clip(cos, -1.0, 1.0))
+        reach = np.full(7, LINK_REACH_M)
+        reach[-1] = HAND_REACH_M + (HELD_REACH_M if scene.held else 0.0)
+        return np.max(moved + turned * reach, axis=1)
 
     def _clearance_key(self, scene, q, ignore):
         return id(scene), np.asarray(q, dtype=float).tobytes(), tuple(ignore)
@@ -616,7 +679,8 @@ class PrimitivePlanner:
                     for p in geo.interpolate_poses(a, b, 0.05, np.deg2rad(15.0))]
             try:
                 qs = self._ik_chain(scene, self._transit_goals(frame, line), start.q)
-                return self._trajectory(scene, start, qs, smooth=True, label="transit")
+                return self._trajectory(scene, start, qs, smooth=True, label="transit",
+                                        transit=True)
             except _Refuse as e:
                 reasons.append(str(e))
         raise _Refuse("; ".join(reasons))
@@ -653,7 +717,8 @@ class PrimitivePlanner:
             qs = self._ik_chain(scene, self._pose_goals(
                 f"transit {frame} up", GRIPPER, geo.interpolate_poses(X_now, X_up, 0.05)[1:],
                 TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD), start.q)
-            up, c = self._trajectory(scene, start, qs, smooth=True, label="transit up")
+            up, c = self._trajectory(scene, start, qs, smooth=True, label="transit up",
+                                     transit=True)
             segments += up.segments
             clearances.append(c)
             state = up.final
@@ -673,7 +738,8 @@ class PrimitivePlanner:
             via[list(first)] = self.q_home[list(first)]
             qs = [via, self.q_home] if first else [self.q_home]
             try:
-                return self._trajectory(scene, state, qs, label="transit home")
+                return self._trajectory(scene, state, qs, label="transit home",
+                                        transit=True)
             except _Refuse as e:
                 reasons.append(str(e) if not first else
                                f"joints {', '.join(str(j + 1) for j in first)} first: {e}")
@@ -1434,19 +1500,20 @@ def _tilt_poses(X_WH, pivot, axis, tilt):
 
 
 def path_check_points(trajectory, step_rad: float = PATH_CHECK_STEP_RAD,
-                      dt_s: float = PATH_SAMPLE_S) -> np.ndarray:
-    """Joint positions (N, 7) along a trajectory where its collisions are checked: its start,
+                      dt_s: float = PATH_SAMPLE_S, with_times: bool = False):
+    """Joint positions (N, 7) along a trajectory where its collisions are checked (and with
+    ``with_times`` their times (N,) from its start first): its start,
     its end, and wherever some joint has moved ``step_rad`` since the last check point
     (sampled every ``dt_s``). Spaced by motion, not time: a slow stretch is not checked more
     densely than a fast one, and no stretch less densely than every 0.015 rad."""
-    _, q, _, _ = trajectory.sample(dt_s)
+    t, q, _, _ = trajectory.sample(dt_s)
     keep, last = [0], q[0]
     for k in range(1, len(q) - 1):
         if np.max(np.abs(q[k + 1] - last)) > step_rad:
             keep.append(k)
             last = q[k]
     keep.append(len(q) - 1)
-    return q[keep]
+    return (t[keep], q[keep]) if with_times else q[keep]
 
 
 def _rest_segment(q, seconds):
