@@ -44,6 +44,11 @@ veto_release_s: 1.0
 # veto of the same pair since the last primitive was done: a wrong "reach spray_bottle" fired
 # again each time its hold ran out, six times (cleaning sponge, recogniser, seed 0).
 veto_max_s: 10.0
+# After a primitive is done no pair starts to dwell for this long (s): the recogniser's window
+# (1.25 s) still holds the gaze that went with it. Replayed open loop, 1.25 s halves the wrong
+# fires before the intended one (0.90 -> 0.56 a primitive) for 0.4 s more latency; in closed
+# loop (one seed) it did not pay yet (docs/studies/loop_trigger, section 5). Off.
+settle_s: 0.0
 # Condition the pairs on what the gripper's content and the affordance table allow now
 # (P(pair | allowable)). Off: replayed on closed-loop streams it fires the intended pair about
 # as often, but it also turns the recogniser's spread-out output during idle gaze into
