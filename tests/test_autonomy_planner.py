@@ -637,11 +637,13 @@ def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there
 
 
 def test_a_close_pass_between_two_check_points_refuses_the_path(planner, monkeypatch):
-    """The closed loop's cleaning sponge: a plan passed the forearm 1.0 mm from the mug between
-    two check points 4.6 mm from it (a violation). A stretch whose check points are too near
-    for their spacing to vouch for it is checked between them; a transit also keeps the hand
-    5 mm clear. Scripted distances on a turn of joint 1: 1 mm at a point between two check
-    points, 0.5 mm more per mrad from it."""
+    """The check points alone see a close pass only where one falls. A stretch whose check
+    points are too near for their spacing to vouch for it is checked between them; a transit
+    also keeps the hand 5 mm clear; and the arm links' 4 mm is not excused by a shallow
+    penetration elsewhere (a retargeted reach's plan passed the forearm 0.25 mm into the mug
+    in closed loop: a penetration under 1 mm returned before the links were looked at).
+    Scripted distances on a turn of joint 1: 1 mm at a point between two check points, 0.5 mm
+    more per mrad from it."""
     from gaze_autonomy.autonomy.primitives import (
         ARM_LINK_CLEARANCE_M,
         TRANSIT_HAND_CLEARANCE_M,
@@ -677,3 +679,8 @@ def test_a_close_pass_between_two_check_points_refuses_the_path(planner, monkeyp
     assert planner._path_clearance(scene, path, [q1]) == 0.05
     with pytest.raises(_Refuse, match="the robot passes 3.0 mm"):
         planner._path_clearance(scene, path, [q1], hand_clearance_m=TRANSIT_HAND_CLEARANCE_M)
+    # The forearm 0.25 mm into something where the hand touches (0.5 mm deep, allowed).
+    monkeypatch.setattr(scene, "clearances_m", lambda qk=None, max_distance_m=1.0:
+                        (-0.0005, -0.00025))
+    with pytest.raises(_Refuse, match="an arm link passes -0.2 mm"):
+        planner._path_clearance(scene, path, [q1])

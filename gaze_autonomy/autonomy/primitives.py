@@ -117,8 +117,8 @@ TRANSIT_HAND_CLEARANCE_M = 0.005
 # link's rotation times its reach (m): the Gen3's links reach <= 0.25 m from their frames, the
 # bracelet with the gripper 0.22 m, a held object adds <= 0.30 m. A stretch whose check points
 # are nearer than the clearance kept plus half that bound is split, until the bound is below
-# PATH_REFINE_M: the check points alone (a joint 0.015 rad apart, ~1 cm of the forearm) let a
-# plan pass the forearm 1.0 mm from the mug between two points 4.6 mm from it (a violation).
+# PATH_REFINE_M: the check points alone (a joint 0.015 rad apart, ~1 cm of the forearm) see a
+# close pass only where one of them falls.
 LINK_REACH_M = 0.25
 HAND_REACH_M = 0.22
 HELD_REACH_M = 0.30
@@ -467,16 +467,19 @@ class PrimitivePlanner:
                 worst_all, worst_arm = min(worst_all, dm[0]), min(worst_arm, dm[1])
                 b1, b2 = self._motion_bound_m(scene, np.vstack([qa, qm, qb]))
                 stack += [(ta, qa, da, tm, qm, dm, b1), (tm, qm, dm, tb, qb, db, b2)]
-            if worst_all < 0.0 and hand_clearance_m is None:
-                return worst_all
+            # The arm links first: a shallow penetration elsewhere (the hand may touch) must
+            # not excuse them (it did: a plan passed the forearm 0.25 mm into the mug, a
+            # violation in closed loop, since any penetration returned before this check).
+            if worst_arm < ARM_LINK_CLEARANCE_M:
+                raise _Refuse(f"an arm link passes {worst_arm * 1e3:.1f} mm from something (the "
+                              f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
             if worst_all < min(need_all, 0.0):
                 raise _Refuse(f"the path passes {-worst_all * 1e3:.1f} mm into something")
             if worst_all < need_all:
                 raise _Refuse(f"the robot passes {worst_all * 1e3:.1f} mm from something (a "
                               f"transit keeps {hand_clearance_m * 1e3:.0f} mm)")
-            if worst_arm < ARM_LINK_CLEARANCE_M:
-                raise _Refuse(f"an arm link passes {worst_arm * 1e3:.1f} mm from something (the "
-                              f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
+            if worst_all < 0.0:
+                return worst_all
             return min(self._waypoint_clearance(scene, qk, ignore) for qk in waypoints)
 
     @staticmethod
