@@ -643,6 +643,31 @@ def test_the_bottle_lowered_onto_the_table_beside_the_sponge_is_wrong_when_a_spr
         assert not wrong_action(prim, *down_to(0.15))  # aiming high above the table
 
 
+def test_the_spoon_lowered_onto_the_table_beside_the_pitcher_is_wrong_when_a_stir_is_meant():
+    """make demo (powdered drink, recogniser, seed 0): the arm set the spoon down beside the
+    pitcher (the free spot nearest the gaze, on the pitcher) while the operator meant to stir,
+    18 s, and no one vetoed: beside the target was not "away from it". Lowered into the
+    pitcher it is right."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import WorldView, footprint_m, wrong_action
+
+    names = ("pitcher", "spoon")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    p_pitcher = np.array([0.4, 0.1, 0.75])
+
+    def down_to(xy_offset, z_m):  # the spoon 3 mm lower than a step before
+        def view(t, z):
+            p_spoon = p_pitcher + [*xy_offset, z]
+            return WorldView(t, names, np.vstack([p_pitcher, p_spoon]), q, p_spoon + [0, 0, 0.1],
+                             q[0], held=1)
+        return view(DT, z_m), view(0.0, z_m + 0.003)
+
+    stir = Primitive(verb="manipulate", target="pitcher", held="spoon", subverb="stir")
+    beside = (footprint_m("pitcher") + 0.03, 0.0)
+    assert wrong_action(stir, *down_to(beside, 0.012)) == "spoon lowered onto the table"
+    assert not wrong_action(stir, *down_to((0.01, 0.0), 0.06))  # into the pitcher
+
+
 def test_a_slanted_lowering_into_the_pitcher_is_not_a_stir_but_circling_is():
     """The executor's move lowered the spoon into the pitcher at a slant (8 cm sideways) after
     a pause above it: with the horizontal path alone that was a stir seen done, one primitive

@@ -579,16 +579,17 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
         if horizontal < SEAT_RADIUS_M and -SEATED_M < vertical < INSERTED_M and lowering:
             return f"{held} lowered onto {host}"
     if prim is not None and prim.verb in ("move", "manipulate") and target:
-        # Lowered onto the table away from the target: a set-down instead. A target aimed at
-        # from a distance (the sponge a bottle sprays) is never worked with the held object on
-        # the table, so there the set-down is wrong beside the target too (the arm's set-down
-        # puts it at the free spot nearest the gaze, which is on the target).
+        # Lowered onto the table outside the target's footprint: a set-down instead. No move
+        # or manipulation puts the held object on the table (into a container, over it, onto
+        # its seat, aimed at it from above), and the arm's set-down puts it at the free spot
+        # nearest the gaze, which is on the target: beside it, where "away from it" missed
+        # the spoon set down beside the pitcher instead of the stir (make demo, 18 s) and the
+        # bottle beside the sponge instead of the spray.
         p = view.pose(held)[0]
         d = p - view.pose(target)[0]
         lowering = p[2] < previous.pose(held)[0][2] - APPROACH_STEP_M
-        far = np.hypot(d[0], d[1]) > footprint_m(target) + footprint_m(held) + BESIDE_M
-        aimed = not {"contents", "lid_seat"} & set(_spec(target).frames)
-        if lowering and (far or aimed) and p[2] - _table_z(view, held) < ON_TABLE_M + 0.01:
+        outside = np.hypot(d[0], d[1]) > footprint_m(target)
+        if lowering and outside and p[2] - _table_z(view, held) < ON_TABLE_M + 0.01:
             return f"{held} lowered onto the table"
     return ""
 
