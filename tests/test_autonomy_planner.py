@@ -368,11 +368,11 @@ def cap_lifted():
     return planner, snapshot
 
 
-def test_a_lid_held_on_its_seat_is_let_go_there_not_carried_off(cap_lifted):
+def test_a_lid_held_on_its_seat_is_lifted_straight_off_before_it_is_set_down(cap_lifted):
     """The closed loop's cleaning sponge: a wrong reach grasped the cap screwed on the bottle
-    and the set-down carried it off (its dip tube through the bottle's neck; joint 7 0.083
-    rad behind its command, a monitored stop). A set-down of a lid on its seat lets it go
-    there and retreats; its post-condition is the lid seated and released."""
+    and the set-down carried it off at once (its dip tube through the bottle's neck; joint 7
+    0.083 rad behind its command, a monitored stop). A set-down of a lid on its seat lifts it
+    straight off first (the lift's path), then sets it down on the table."""
     planner, _ = cap_lifted
     start = planner.world.initial_snapshot()
     grasped = planned_outcome(planner.world, start, planner.plan(
@@ -382,11 +382,14 @@ def test_a_lid_held_on_its_seat_is_let_go_there_not_carried_off(cap_lifted):
     gaze = np.array([0.5, 0.2, planner.table_z])
     plan = planner.plan(grasped, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
     assert isinstance(plan, Plan), plan.reason
-    assert [s.label for s in plan.stages] == ["release", "retreat"]
-    assert (plan.post.kind, plan.post.target, plan.post.params) == (
-        "seated", "spray_bottle", {"released": True})
+    assert plan.stages[0].label == "lift off" and plan.post.kind == "placed"
+    scene = planner.world.posed(grasped)
+    _, q, _, _ = plan.stages[0].trajectory.sample(0.02)
+    p_cap = np.array([scene.X_WO("spray_bottle_cap", qk)[:3, 3] for qk in q])
+    assert np.abs(p_cap[:, :2] - p_cap[0, :2]).max() < 0.003  # straight up
+    assert p_cap[-1, 2] - p_cap[0, 2] > 0.04
     after = planned_outcome(planner.world, grasped, plan)
-    assert after.held == "" and planner._seated(after, "spray_bottle_cap", "spray_bottle")
+    assert after.held == "" and not planner._seated(after, "spray_bottle_cap", "spray_bottle")
 
 
 def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it(cap_lifted):

@@ -911,7 +911,7 @@ class PrimitivePlanner:
         held = snapshot.held
         host = object_spec(held).fits_on
         if host in snapshot.object_poses_W and self._seated(snapshot, held, host):
-            return self._let_go_on_seat(snapshot, request, held, host)
+            return self._set_down_from_seat(snapshot, request, held, host)
         gaze = request.gaze_point_W
         if gaze is None or not np.all(np.isfinite(np.asarray(gaze, dtype=float))):
             raise _Refuse("set_down: no gaze point on the table")
@@ -965,22 +965,20 @@ class PrimitivePlanner:
         raise _Refuse(f"set_down: none of the {len(spots)} free (spot, turn) candidates near "
                       "the gaze point could be reached: " + "; ".join(reasons[:3]))
 
-    def _let_go_on_seat(self, snapshot, request, held, host) -> Plan:
+    def _set_down_from_seat(self, snapshot, request, held, host) -> Plan:
         """A set-down of a lid held on its container's seat (a cap grasped where it is screwed
-        on, by a wrong reach): it is let go where it is and the gripper retreats. Carried off
-        to the table it would drag a screwed cap's thread or an inserted dip tube through the
-        container (closed loop, cleaning sponge: joint 7 0.083 rad behind its command, a
-        monitored stop); taking it off is the open's, unscrew's and lift's work."""
+        on, by a wrong reach; an insert vetoed on its way down): lifted straight off the seat
+        first (the lift's path), then set down from there. Carried off at once, a screwed
+        cap's dip tube was dragged through the bottle's neck (closed loop, cleaning sponge:
+        joint 7 0.083 rad behind its command, a monitored stop)."""
         scene = self.world.posed(snapshot)
         start = self._start_state(snapshot)
-        if np.any(start.v != 0.0):
-            raise _Refuse(f"set_down: {held} is on {host}'s seat and the arm is moving")
-        retreat = self._retreat(scene, start, snapshot)
-        stages = [Stage("release", "release", None, GRIPPER_STROKE_M,
-                        timeout_s=RELEASE_TIMEOUT_S),
-                  Stage("retreat", "motion", retreat, GRIPPER_STROKE_M)]
-        post = PostCondition("seated", held, host, {"released": True})
-        return Plan(request, "", held, stages, post, 0, scene.clearance_m(start.q))
+        stages, post, clearance = self._manipulate_open(scene, snapshot, start, held, host,
+                                                        twist=0.0, lift=True, label="lift off")
+        off = Plan(request, "", held, stages, post, 0, clearance)
+        rest = self._plan_set_down(planned_outcome(self.world, snapshot, off), request)
+        return Plan(request, "", held, stages + rest.stages, rest.post, 0,
+                    min(clearance, rest.min_clearance_m))
 
     def _on_table(self, p_xy, margin):
         half = np.asarray(TABLE_TOP_SIZE_M[:2]) / 2 - margin
