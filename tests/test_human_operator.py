@@ -896,3 +896,107 @@ def test_the_held_pitcher_taken_away_from_the_mug_is_wrong_when_a_pour_is_meant(
     # Nothing intended for the mug: a set-down may take it anywhere.
     set_down = Primitive(verb="set_down", target="table", held="pitcher")
     assert np.isnan(target_distance_m(set_down, view(0.0, start)))
+
+
+def _first_taken_from_act(prim, views):
+    """Index of the first view in which the operator sees ``prim``'s held object taken from
+    where it settled for the act (as the operator's state keeps the settled point); None if
+    never."""
+    from gaze_autonomy.human.world_view import settled_for_act, taken_from_act
+
+    settled, before = None, None
+    for k, v in enumerate(views):
+        if settled is None:
+            settled = settled_for_act(prim, v, before)
+        if taken_from_act(prim, v, before, settled):
+            return k
+        before = v
+    return None
+
+
+def test_the_spoon_lifted_out_of_the_pitcher_is_wrong_as_it_leaves_when_a_stir_is_meant():
+    """The closed loop (powdered drink, recogniser): the spoon rested in the pitcher for the
+    stir, the arm lifted it out to set it down, and the veto came only when it was lowered
+    onto the table 20 cm away. Seen as it clears the rim; the stir's own circles, the scoop's
+    dip and lift, and a spoon lowered deeper before it settles are not."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.manipulation import tool_point
+    from gaze_autonomy.human.world_view import WorldView
+    from gaze_autonomy.scene.catalogue import object_spec
+
+    names = ("pitcher", "spoon")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (2, 1))
+    p_pitcher = np.array([0.4, 0.1, 0.75])
+    top_z = p_pitcher[2] + object_spec("pitcher").extents_m[2]
+    bowl_in = np.array([0.4, 0.1, top_z - 0.04])  # 4 cm below the rim, on the axis
+
+    def views(bowl_path):
+        out = []
+        for k, bowl in enumerate(bowl_path):
+            p_spoon = np.asarray(bowl) - tool_point("spoon")
+            out.append(WorldView(k * DT, names, np.vstack([p_pitcher, p_spoon]), q,
+                                 p_spoon + [0, 0, 0.1], q[0], held=1))
+        return out
+
+    stir = Primitive(verb="manipulate", target="pitcher", held="spoon", subverb="stir")
+    s = np.linspace(0.0, 1.0, 60)[:, None]
+    lowered = bowl_in + [0.0, 0.0, 0.06] - s * [0.0, 0.0, 0.06]  # in from 2 cm above the rim
+    rest = [bowl_in] * 30
+    a = np.linspace(0.0, 4 * np.pi, 240)
+    circles = bowl_in + 0.01 * np.column_stack([np.cos(a) - 1.0, np.sin(a), 0 * a])
+    up = bowl_in + np.linspace(0.0, 0.25, 150)[:, None] * [0.0, 0.0, 1.0]  # 0.1 m/s
+    path = [*lowered, *rest, *circles, *rest]
+    assert _first_taken_from_act(stir, views(path)) is None
+    k = _first_taken_from_act(stir, views([*path, *up]))
+    assert k is not None
+    bowl_z = path[-1][2] + (k - len(path)) * 0.25 / 149
+    assert top_z < bowl_z < top_z + 0.04  # seen as it clears the rim, not at the table
+    scoop = Primitive(verb="manipulate", target="pitcher", held="spoon", subverb="scoop")
+    dip = bowl_in + np.concatenate([np.linspace(0, -0.02, 40), np.linspace(-0.02, 0.015, 60),
+                                    np.full(30, 0.015)])[:, None] * [0.0, 0.0, 1.0]
+    assert _first_taken_from_act(scoop, views([*rest, *dip])) is None
+    # Passing through without a pause (not settled for the stir): nothing to see yet; with
+    # a pause, the same lift out is seen.
+    assert _first_taken_from_act(stir, views([*lowered, *lowered[-2::-1]])) is None
+    assert _first_taken_from_act(stir, views([*lowered, *rest, *lowered[::-1]])) is not None
+
+
+def test_the_spray_bottle_carried_off_its_aim_is_wrong_as_it_goes_when_a_spray_is_meant():
+    """The closed loop (cleaning sponge, recogniser, seed 0): the move left the bottle aimed
+    at the sponge 20 cm off, the arm then carried it to a spot beside the sponge to set it
+    down (within spraying range all the way), and the veto came only at the table. Seen once
+    its pivot has gone SPRAY_DRIFT_M; the spray's own tilt about that pivot is not."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.world_view import SPRAY_DRIFT_M, SPRAY_PIVOT_M, WorldView
+
+    seat_B = _cap_seat_W() - P_BOTTLE  # the cap's origin in the (upright) bottle's frame
+    start = P_SPONGE + [-0.2, 0.0, 0.04]  # 20 cm off, 4 cm above the table, nozzle (+x) aimed
+
+    def view(t, p_bottle, tilt_rad=0.0):
+        # Tilted about the y axis through the pivot (toward the nozzle's side, +x).
+        R = RotationMatrix.MakeYRotation(tilt_rad)
+        pivot = np.asarray(p_bottle) + [0, 0, SPRAY_PIVOT_M]
+        p_b = pivot + R.multiply(np.asarray(p_bottle) - pivot)
+        p_cap = p_b + R.multiply(seat_B)
+        q_b = R.ToQuaternion().wxyz()
+        return WorldView(t, BOTTLE_NAMES, np.vstack([p_b, p_cap, P_SPONGE]),
+                         np.vstack([q_b, q_b, Q_UP]), p_b + R.multiply([0, 0, 0.2]), q_b,
+                         held=0)
+
+    spray = Primitive(verb="manipulate", target="sponge", held="spray_bottle", subverb="spray")
+    rest = [view(k * DT, start) for k in range(30)]
+    tilt = np.deg2rad(40.0) * np.concatenate([np.linspace(0, 1, 60), np.ones(60),
+                                              np.linspace(1, 0, 60), np.zeros(30)])
+    sprayed = [view((30 + k) * DT, start, a) for k, a in enumerate(tilt)]
+    assert _first_taken_from_act(spray, [*rest, *sprayed]) is None
+    s = np.linspace(0.0, 1.0, 90)[:, None]
+    spot = P_SPONGE + [-0.1, 0.08, 0.0]  # beside the sponge, still within spraying range
+    carried = [view((30 + k) * DT, p) for k, p in enumerate(start + s * (spot - start))]
+    k = _first_taken_from_act(spray, [*rest, *carried])
+    assert k is not None
+    drift = np.linalg.norm(carried[k - 30].pose("spray_bottle")[0] - start)
+    assert SPRAY_DRIFT_M < drift < SPRAY_DRIFT_M + 0.01
+    # Farther off than the arm's move leaves it, it is carried nearer first: not settled.
+    far = P_SPONGE + [-0.35, 0.0, 0.04]
+    nearer = [view(k * DT, p) for k, p in enumerate([far] * 30 + list(far + s * (start - far)))]
+    assert _first_taken_from_act(spray, nearer) is None

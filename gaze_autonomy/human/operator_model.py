@@ -99,6 +99,8 @@ from gaze_autonomy.human.world_view import (
     WorldView,
     carried_off,
     primitive_done,
+    settled_for_act,
+    taken_from_act,
     target_distance_m,
     wrong_action,
 )
@@ -311,6 +313,10 @@ class OperatorState:
     # intent it is for (world_view.carried_off).
     nearest_key: tuple = ()
     nearest_m: float = math.nan
+    # Where the held object settled for the intended act done in place, and the intent it is
+    # for (world_view.taken_from_act): the first point seen, kept for the whole intent.
+    settled_key: tuple = ()
+    settled_W: np.ndarray | None = None
     veto_at_s: float = math.nan
     veto_until_s: float = -1.0
     veto_quiet_until_s: float = -1.0
@@ -498,6 +504,12 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
         state.nearest_m = d if state.nearest_m != state.nearest_m else min(state.nearest_m, d)
     if not wrong and carried_off(prim, view, state.previous_view, state.nearest_m):
         wrong = f"{prim.held} carried off from {prim.target}"
+    if state.settled_key != state.intent_key:
+        settled = settled_for_act(prim, view, state.previous_view)
+        if settled is not None:
+            state.settled_key, state.settled_W = state.intent_key, settled
+    if not wrong and state.settled_key == state.intent_key:
+        wrong = taken_from_act(prim, view, state.previous_view, state.settled_W)
     if wrong and t_s >= state.veto_quiet_until_s:
         if math.isnan(state.wrong_since_s):
             state.wrong_since_s = t_s

@@ -24,8 +24,9 @@ judges a primitive by its post-condition as a person would see it:
 A wrong primitive is seen as a person sees it: the gripper closing in on an object other than
 the intended one, an object other than the intended one grasped, or the held object carried
 to (or working at) an object other than the intended target, lowered onto the table when
-it should go to a target, or (a lid or cap) lowered back onto its container's seat when it
-should go to the table.
+it should go to a target, taken out of where it settled for the act done in place (a spoon
+lifted out of the pitcher instead of the stir, a spray bottle carried off its aim), or (a lid
+or cap) lowered back onto its container's seat when it should go to the table.
 """
 
 import functools
@@ -591,6 +592,71 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
         outside = np.hypot(d[0], d[1]) > footprint_m(target)
         if lowering and outside and p[2] - _table_z(view, held) < ON_TABLE_M + 0.01:
             return f"{held} lowered onto the table"
+    return ""
+
+
+# The acts worked where the held object rests (a lid's or cap's works on its seat, judged by
+# the seat rules above instead).
+WORKED_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
+# A spray bottle settles for its spray within this of the sponge (m): the arm's move leaves it
+# 15-25 cm off; one farther off (the act region reaches SPRAY_RANGE_M) is carried nearer first.
+SPRAY_SETTLED_RANGE_M = 0.25
+# How far a settled spray bottle's tilt pivot (SPRAY_PIVOT_M above its base on its axis: the
+# arm tilts the upright bottle about that point to spray) may drift before it is seen taken away from its aim (m).
+SPRAY_DRIFT_M = 0.04
+SPRAY_PIVOT_M = 0.10
+
+
+def _settle_point_W(view: WorldView, prim: Primitive) -> np.ndarray:
+    if prim.subverb == "spray":
+        return view.point(prim.held, np.array([0.0, 0.0, SPRAY_PIVOT_M]))
+    return working_point_W(view, prim.held, prim.subverb)
+
+
+def settled_for_act(prim: Primitive | None, view: WorldView,
+                    previous: WorldView | None) -> np.ndarray | None:
+    """Where the held object is seen at rest, ready for the intended act done in place (a
+    stir's, a scoop's or a drop's bowl in or over the container, a pour's spout over it, a
+    spray bottle aimed at the sponge from where the move left it), as the point that does
+    not move while the act is done (the working point; a spray's tilt pivot); None where it
+    is not (another intent, not held, moving, outside the act's region)."""
+    if (prim is None or prim.verb != "manipulate" or prim.subverb not in WORKED_IN_PLACE
+            or previous is None or view.held_name != prim.held or prim.target not in view.names
+            or not at_rest(view, previous, prim.held) or not _in_act_region(view, prim)):
+        return None
+    if prim.subverb == "spray":
+        d = view.pose(prim.held)[0] - view.pose(prim.target)[0]
+        if np.hypot(d[0], d[1]) > SPRAY_SETTLED_RANGE_M:
+            return None
+    return _settle_point_W(view, prim)
+
+
+def taken_from_act(prim: Primitive | None, view: WorldView, previous: WorldView | None,
+                   settled_W: np.ndarray | None) -> str:
+    """What the robot is visibly doing instead of the intended act once the held object has
+    settled for it (``settled_W``, from :func:`settled_for_act` during this intent): the
+    object carried out of the act's region (a spoon lifted out of the pitcher instead of the
+    stir, the pitcher carried off from over the mug instead of the pour) or, for a spray, its
+    pivot carried SPRAY_DRIFT_M from where it settled (the set-down beside the sponge stays
+    within spraying range); "" where nothing of the kind is seen. Seen as it begins, where
+    :func:`carried_off` and the table rule see it only far away or at the table."""
+    if (settled_W is None or previous is None or prim is None or prim.verb != "manipulate"
+            or view.held_name != prim.held or prim.target not in view.names):
+        return ""
+    i = view.index(prim.held)
+    if _speed(view, previous, i) <= MOVING_SPEED_M_S:
+        return ""
+    point, before = _settle_point_W(view, prim), _settle_point_W(previous, prim)
+    away = np.linalg.norm(point - settled_W) - np.linalg.norm(before - settled_W)
+    if away <= APPROACH_STEP_M:
+        return ""
+    if prim.subverb == "spray":
+        if np.linalg.norm(point - settled_W) > SPRAY_DRIFT_M:
+            return f"{prim.held} carried away from its aim at {prim.target}"
+        return ""
+    if not _in_act_region(view, prim):
+        out = "lifted out of" if prim.subverb in ("stir", "scoop") else "carried away from over"
+        return f"{prim.held} {out} {prim.target}"
     return ""
 
 
