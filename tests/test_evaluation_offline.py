@@ -142,6 +142,31 @@ def test_the_data_fingerprint_ignores_provenance_in_meta_extra(tmp_path):
     assert content_fingerprint(tmp_path, meta) != first
 
 
+def test_the_data_fingerprint_is_the_same_for_the_same_data_written_on_another_machine(tmp_path):
+    """The last bits of a number differ between CPUs (a corpus regenerated on a new machine:
+    every committed fold looked undone); a change of the data does not hide in them."""
+    from gaze_autonomy.evaluation.offline import content_fingerprint
+
+    x = 312.64245531381255
+    meta = {"subject": "s01", "objects": [{"name": "mug", "center_of_mass": [0.0053, 7e-18]}]}
+
+    def fingerprint(u, body="head", com=7e-18, y=-0.0):
+        (tmp_path / "gaze.csv").write_text(f"t,u,v,confidence\n0.0,{u!r},87.5,0.93\n")
+        (tmp_path / "poses.csv").write_text(
+            f"t,body,x,y,z,qw,qx,qy,qz\n0.0,{body},0.1,{y!r},0.7,1.0,0.0,0.0,0.0\n")
+        (tmp_path / "labels.csv").write_text(
+            "t_start,t_end,hand,verb,target,held,subverb\n1.08,1.82,right,reach,mug,,\n")
+        m = {**meta, "objects": [{"name": "mug", "center_of_mass": [0.0053, com]}]}
+        return content_fingerprint(tmp_path, m)
+
+    first = fingerprint(x)
+    assert fingerprint(float(np.nextafter(x, np.inf))) == first  # one ulp
+    assert fingerprint(x, com=-3e-18, y=0.0) == first  # noise about zero, and its sign
+    assert fingerprint(x + 1e-4) != first  # 0.1 mpx
+    assert fingerprint(x, body="left_hand") != first
+    assert fingerprint(x, com=1e-6) != first
+
+
 # --- end to end on a tiny generated corpus -----------------------------------------------------
 
 
