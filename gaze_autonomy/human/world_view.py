@@ -602,7 +602,8 @@ WORKED_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
 # 15-25 cm off; one farther off (the act region reaches SPRAY_RANGE_M) is carried nearer first.
 SPRAY_SETTLED_RANGE_M = 0.25
 # How far a settled spray bottle's tilt pivot (SPRAY_PIVOT_M above its base on its axis: the
-# arm tilts the upright bottle about that point to spray) may drift before it is seen taken away from its aim (m).
+# arm tilts the upright bottle about that point to spray) may drift before it is seen taken
+# away from its aim (m).
 SPRAY_DRIFT_M = 0.04
 SPRAY_PIVOT_M = 0.10
 
