@@ -630,8 +630,13 @@ def test_a_spray_that_cannot_aim_at_its_target_is_refused_and_no_move_goes_there
     from gaze_autonomy.autonomy.postconditions import AIM_TOL_M
 
     planner, _ = cap_lifted
-    there = _refused_then_moved(planner, _loop_state("cleaning_sponge_spray_from_15cm.json"),
-                                ("spray", "sponge"), "misses by 94 mm", "sponge")
+    state = _loop_state("cleaning_sponge_spray_from_15cm.json")
+    there = _refused_then_moved(planner, state, ("spray", "sponge"), "misses by 94 mm", "sponge")
+    # Within range but not aimable is not "there": the executor moves it to its aim first (a
+    # bottle stopped beside the sponge by a vetoed set-down was refused its spray 13 times).
+    request = PrimitiveRequest("manipulate", "sponge")
+    assert planner.move_comes_first(state, request)
+    assert not planner.move_comes_first(there, request)
     X_WB = there.object_poses_W["spray_bottle"]
     spray = planner._spray_target(there, "spray_bottle", "sponge")
     assert planner._spray_aim(*spray, X_WB)[3] <= AIM_TOL_M

@@ -1139,9 +1139,22 @@ class PrimitivePlanner:
                       0.0 <= p_T[2] <= rim + AT_TARGET_TOL_M)
                 where = f"its bowl is not in the {target}"
         elif subverb == "spray":
+            # Within range and aimable: a bottle stopped beside the sponge (a set-down vetoed
+            # on its way down, cleaning sponge, recogniser, seed 0) is within range, but no
+            # tilt aims its nozzle at the sponge from there ("misses by 313 mm", refused 13
+            # times until the operator gave up); the move to its aim comes first.
             d = snapshot.object_poses_W[target][:2, 3] - X_WH[:2, 3]
             ok = np.hypot(*d) <= max(SPRAY_DISTANCES_M) + AT_TARGET_TOL_M
             where = f"it is not within spraying range of the {target}"
+            try:
+                nozzle, p_T = self._spray_target(snapshot, held, target)
+            except _Refuse:  # no sprayer on it: the spray says so itself
+                nozzle = None
+            if ok and nozzle is not None:
+                miss = self._spray_aim(nozzle, p_T, X_WH)[3]
+                ok = miss <= AIM_TOL_M
+                where = (f"no tilt aims its nozzle at the {target} from here, the best misses "
+                         f"by {miss * 1e3:.0f} mm")
         else:
             return
         if not ok:
