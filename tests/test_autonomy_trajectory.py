@@ -34,6 +34,22 @@ def test_a_segment_goes_from_state_to_state_within_every_limit():
     np.testing.assert_allclose(trajectory.value(trajectory.end_s + 5.0).q, Q1, atol=1e-9)
 
 
+def test_a_segment_from_rest_with_rounding_noise_to_the_same_posture_plans():
+    """A closed-loop set-down from rest to the posture it was at: the state's velocity and
+    acceleration held rounding noise (~1e-17, ~2e-16) and ruckig failed its time
+    synchronisation at the set-down's reduced limits, refused 40 times in a row."""
+    q = np.array([3.381798846713275, -0.8371684737622993, -0.1595379220761708,
+                  -1.924307907424616, 5.429684766142568, -1.755314688623592, 2.761680011060532])
+    v = np.array([-3.47e-18, -1.02e-17, 3.04e-18, 0.0, 6.07e-18, 2.621116985498831e-17, -1.91e-17])
+    a = np.array([1.67e-16, 0.0, 0.0, 0.0, 0.0, -2.498001805406602e-16, -3.33e-16])
+    slow = replace(LIMITS, velocity=np.full(7, 0.305445),
+                   acceleration=np.array([1.0, 1, 1, 1, 2, 2, 2]),
+                   jerk=np.array([10.0, 10, 10, 10, 20, 20, 20]))
+    trajectory = plan_joint_path(JointState(q, v, a), [q], slow)
+    assert trajectory.duration < 1e-6
+    np.testing.assert_allclose(trajectory.final.q, q, atol=1e-12)
+
+
 def test_chained_segments_pass_their_vias_with_the_given_velocity():
     via_v = 0.3 * (Q2 - Q0) / np.max(np.abs(Q2 - Q0)) * LIMITS.velocity
     trajectory = plan_joint_path(JointState.at_rest(Q0), [Q1, Q2], LIMITS, via_velocities=[via_v])

@@ -125,15 +125,27 @@ class JointTrajectory:
         return self.value(self.end_s)
 
 
+# Velocities and accelerations below this are rounding noise (rad/s, rad/s²), made zero
+# before ruckig sees them: a set-down planned from rest (v ~1e-17, a ~2e-16 left by the last
+# segment's end) to the same posture failed ruckig's time synchronisation ("error in step 2
+# in dof 5 for t sync: 0"), refused 40 times in a closed-loop run.
+STATE_NOISE = 1e-12
+
+
+def _denoised(x) -> list:
+    x = np.asarray(x, dtype=float)
+    return np.where(np.abs(x) < STATE_NOISE, 0.0, x).tolist()
+
+
 def _segment(start: JointState, target: JointState, limits: JointLimits, interface=None):
     otg = Ruckig(DOFS)
     inp = InputParameter(DOFS)
     inp.current_position = list(start.q)
-    inp.current_velocity = list(start.v)
-    inp.current_acceleration = list(start.a)
+    inp.current_velocity = _denoised(start.v)
+    inp.current_acceleration = _denoised(start.a)
     inp.target_position = list(target.q)
-    inp.target_velocity = list(target.v)
-    inp.target_acceleration = list(target.a)
+    inp.target_velocity = _denoised(target.v)
+    inp.target_acceleration = _denoised(target.a)
     inp.max_velocity = list(limits.velocity)
     inp.max_acceleration = list(limits.acceleration)
     inp.max_jerk = list(limits.jerk)
