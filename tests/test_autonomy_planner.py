@@ -408,6 +408,37 @@ def test_a_gaze_point_beyond_reach_sets_down_at_the_nearest_spot_within_it(cap_l
     assert np.linalg.norm(spot - gaze[:2]) < np.linalg.norm(gaze[:2] - c) - r + 0.15
 
 
+def test_a_set_down_leaves_the_object_where_it_can_be_grasped_again(cap_lifted, monkeypatch):
+    """The closed loop's cleaning sponge (recogniser, seed 0): the cap was set down turned
+    where no pre-grasp orientation could be met, and every later reach for it was refused.
+    A spot is taken only where a pre-grasp of the object let go there has an IK solution
+    with the hand empty: the cap set down is reached again; a spot where it could not be
+    is refused."""
+    planner, snapshot = cap_lifted
+    gaze = np.array([0.45, 0.25, planner.table_z])
+    request = PrimitiveRequest("set_down", "table", gaze_point_W=gaze)
+    first = planner.plan(snapshot, request)
+    assert isinstance(first, Plan), first.reason
+    down = planned_outcome(planner.world, snapshot, first)
+    again = planner.plan(down, PrimitiveRequest("reach", "spray_bottle_cap"))
+    assert isinstance(again, Plan), again.reason
+    # Where it lies, it is graspable; 1.5 m out, beyond the arm's reach, it is not.
+    X_cap = down.object_poses_W["spray_bottle_cap"]
+    assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap, down.q)
+    far = X_cap.copy()
+    far[:2, 3] += (1.5, 0.0)
+    assert not planner._graspable_at(snapshot, "spray_bottle_cap", far, down.q)
+    # A spot where it could not be grasped again is no spot: the set-down that took it is
+    # refused there, with the reason.
+    spot = first.post.params["spot_W"]
+    yaw = float(np.arctan2(X_cap[1, 0], X_cap[0, 0]))
+    monkeypatch.setattr(planner, "_free_spots", lambda *args: [(spot, yaw)])
+    monkeypatch.setattr(type(planner), "_graspable_at", lambda *args: False)
+    refused = planner.plan(snapshot, request)
+    assert isinstance(refused, Refusal)
+    assert "could not be grasped again there" in refused.reason, refused.reason
+
+
 def test_a_screw_with_the_cap_off_its_seat_inserts_it_first(cap_lifted):
     """The recipe's "screw" needs the cap inserted: a wrong trigger had done the insert early,
     the cap was set down off the bottle again, and the screw was refused for ever ("the

@@ -956,6 +956,11 @@ class PrimitivePlanner:
                 except _Refuse as e:
                     reasons.append(f"spot {np.round(spot, 3).tolist()}: {e}")
                     continue
+                if not self._graspable_at(snapshot, held, scene.X_WO(held, end.q),
+                                          retreat.final.q):
+                    reasons.append(f"spot {np.round(spot, 3).tolist()}: the {held} could not "
+                                   "be grasped again there")
+                    continue
                 stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
                                     timeout_s=RELEASE_TIMEOUT_S))
                 stages.append(Stage("retreat", "motion", retreat, GRIPPER_STROKE_M))
@@ -1010,6 +1015,23 @@ class PrimitivePlanner:
         slack = np.linalg.norm(v) * SET_DOWN_TILT_RAD + 0.001
         return (np.linalg.norm(p + v - self.reach_centre_W, axis=1)
                 <= self.set_down_reach_m + slack)
+
+    def _graspable_at(self, snapshot, held, X_WO, q_seed) -> bool:
+        """Whether ``held``, let go at ``X_WO``, could be reached for again: the pre-grasp of
+        one of its grasp frames has an IK solution with the hand empty. A set-down turned
+        the spray bottle's cap where no pre-grasp orientation could be met (closed loop,
+        cleaning sponge, recogniser, seed 0: "orientation of gripper misses its tolerance by
+        75 mrad", refused until the run's end, the cap never screwed on)."""
+        released = {**snapshot.object_poses_W, held: X_WO}
+        empty = self.world.posed(WorldSnapshot(q_seed, released))
+        for frame in geo.grasp_frame_names(held):
+            X_pre = X_WO @ geo.frame_in_object(held, frame) @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
+            goal = pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
+                             min_distance_m=TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD,
+                             arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+            if self._ik(empty, goal, q_seed, q_seed, raise_on_fail=False).success:
+                return True
+        return False
 
     def _free_spots(self, snapshot, held, gaze_xy, yaw_now):
         """Free (spot (x, y), yaw) on the table within the arm's reach nearest the gaze point,
