@@ -959,6 +959,13 @@ def test_the_spoon_lifted_out_of_the_pitcher_is_wrong_as_it_leaves_when_a_stir_i
     # a pause, the same lift out is seen.
     assert _first_taken_from_act(stir, views([*lowered, *lowered[-2::-1]])) is None
     assert _first_taken_from_act(stir, views([*lowered, *rest, *lowered[::-1]])) is not None
+    # At rest beside the pitcher's wall, below its rim (in the act's region, not over the
+    # opening): the arm lifts it over and in first, which is no leaving.
+    from gaze_autonomy.human.world_view import radius_m
+
+    beside = bowl_in + [radius_m("pitcher") + 0.03, 0.0, 0.0]
+    lift_over = beside + np.linspace(0.0, 0.1, 60)[:, None] * [0.0, 0.0, 1.0]
+    assert _first_taken_from_act(stir, views([beside] * 30 + list(lift_over))) is None
 
 
 def test_the_spray_bottle_carried_off_its_aim_is_wrong_as_it_goes_when_a_spray_is_meant():
@@ -1000,3 +1007,41 @@ def test_the_spray_bottle_carried_off_its_aim_is_wrong_as_it_goes_when_a_spray_i
     far = P_SPONGE + [-0.35, 0.0, 0.04]
     nearer = [view(k * DT, p) for k, p in enumerate([far] * 30 + list(far + s * (start - far)))]
     assert _first_taken_from_act(spray, nearer) is None
+
+
+def test_after_a_veto_the_way_back_to_the_act_is_not_vetoed_as_leaving():
+    """Powdered drink, recogniser, seed 0: the spoon's lift out of the pitcher (a set-down
+    instead of the stir) was vetoed as it cleared the rim; the arm's move back into the
+    pitcher then rose first and was vetoed as "lifted out" again. The operator vetoes the
+    first lift, and after its veto no longer looks for leaving during that intent."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.manipulation import tool_point
+    from gaze_autonomy.human.operator_model import _update_buttons, initial_state
+    from gaze_autonomy.human.world_view import WorldView
+    from gaze_autonomy.scene.catalogue import object_spec
+
+    names = ("pitcher", "pitcher_lid", "mug", "spoon")
+    setup = operator_setup(load_activity("powdered_drink"), names)
+    state = initial_state(setup)
+    stir = Primitive(verb="manipulate", target="pitcher", held="spoon", subverb="stir")
+    state.intent_key = (5, "manipulate", "pitcher", "spoon", False)
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (4, 1))
+    p_pitcher = np.array([0.4, 0.1, 0.75])
+    p_lid, p_mug = np.array([0.3, 0.3, 0.75]), np.array([0.2, -0.2, 0.75])
+    bowl_in = p_pitcher + [0.0, 0.0, object_spec("pitcher").extents_m[2] - 0.04]
+    rng = np.random.default_rng(0)
+    path = [bowl_in] * 30 + list(bowl_in + np.linspace(0, 0.08, 48)[:, None] * [0, 0, 1.0])
+    path += [path[-1]] * 60  # stopped by the veto, above the rim
+    path += list(path[-1] + np.linspace(0, 0.25, 150)[:, None] * [0, 0, 1.0])  # the way back
+    vetoes_at = []
+    for k, bowl in enumerate(path):
+        p_spoon = bowl - tool_point("spoon")
+        view = WorldView(k * DT, names, np.vstack([p_pitcher, p_lid, p_mug, p_spoon]), q,
+                         p_spoon + [0, 0, 0.1], q[0], held=3)
+        before = state.vetoes
+        _update_buttons(setup, state, stir, view, k * DT, None, rng, np.array([0, 0, 1.6]))
+        if state.vetoes > before:
+            vetoes_at.append(k)
+        state.previous_view = view
+    assert len(vetoes_at) == 1 and vetoes_at[0] < 30 + 48 + 60
+    assert "lifted out of pitcher" in state.veto_reason

@@ -541,10 +541,12 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
         state.veto_quiet_until_s = t_s + VETO_REFRACTORY_S
         state.vetoes += 1
         state.wrong_since_s = math.nan
-        # What was vetoed stopped the held object wherever it was: it settles for the act
-        # again before leaving counts (the arm's move back into the pitcher after a vetoed
-        # lift out rises first: powdered drink, recogniser, seed 0, vetoed as "lifted out").
-        state.settled_key, state.settled_W = (), None
+        # What was vetoed stopped the held object wherever it was, and the arm's way back to
+        # the act may leave where that is (the move back into the pitcher after a vetoed lift
+        # out rises first: powdered drink, recogniser, seed 0, vetoed as "lifted out" again;
+        # a bottle stopped where it cannot aim is moved to its aim): for the rest of this
+        # intent, leaving where it settled is not looked for.
+        state.settled_key, state.settled_W = state.intent_key, None
         if prim is not None:
             # The intent is looked at again: the eyes go back to its target.
             state.go_s = math.nan

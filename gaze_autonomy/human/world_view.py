@@ -625,6 +625,12 @@ def settled_for_act(prim: Primitive | None, view: WorldView,
             or previous is None or view.held_name != prim.held or prim.target not in view.names
             or not at_rest(view, previous, prim.held) or not _in_act_region(view, prim)):
         return None
+    if prim.subverb in ("stir", "scoop") and not over_target(
+            view, working_point_W(view, prim.held, prim.subverb), prim.target, 0.0,
+            _above_m(prim.subverb, arriving=False)):
+        # In the region but not over the opening (beside the container's wall, below its
+        # rim): the arm lifts it over and in first.
+        return None
     if prim.subverb == "spray":
         d = view.pose(prim.held)[0] - view.pose(prim.target)[0]
         if np.hypot(d[0], d[1]) > SPRAY_SETTLED_RANGE_M:
