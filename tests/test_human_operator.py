@@ -1045,3 +1045,43 @@ def test_after_a_veto_the_way_back_to_the_act_is_not_vetoed_as_leaving():
         state.previous_view = view
     assert len(vetoes_at) == 1 and vetoes_at[0] < 30 + 48 + 60
     assert "lifted out of pitcher" in state.veto_reason
+
+
+def test_the_spoon_lowered_into_the_mug_from_above_is_wrong_when_the_pitcher_is_meant():
+    """make demo at 2797fc7: the spoon, grasped 14 cm from the mug, was lifted 37 cm, carried
+    across high above everything and lowered straight into the mug while the person wanted
+    it in the pitcher: no step closed in horizontally while over the mug, and no one vetoed
+    for 15 s. Lowered into the mug it is wrong; lowered into the pitcher, and the carry
+    across high above the mug, are not."""
+    from gaze_autonomy.human.activity import Primitive
+    from gaze_autonomy.human.manipulation import tool_point
+    from gaze_autonomy.human.world_view import WorldView, wrong_action
+
+    names = ("pitcher", "mug", "spoon")
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    p_pitcher, p_mug = np.array([0.4, 0.1, 0.75]), np.array([0.22, -0.2, 0.75])
+
+    def view(t, bowl):
+        p_spoon = np.asarray(bowl) - tool_point("spoon")
+        return WorldView(t, names, np.vstack([p_pitcher, p_mug, p_spoon]), q,
+                         p_spoon + [0, 0, 0.1], q[0], held=2)
+
+    move = Primitive(verb="move", target="pitcher", held="spoon")
+
+    def first_wrong(path):
+        for k in range(1, len(path)):
+            wrong = wrong_action(move, view(k * DT, path[k]), view((k - 1) * DT, path[k - 1]))
+            if wrong:
+                return k, wrong
+        return None
+
+    s = np.linspace(0.0, 1.0, 120)[:, None]
+    down_into_mug = p_mug + [0.0, 0.0, 0.37] - s * [0.0, 0.0, 0.30]
+    k, wrong = first_wrong(down_into_mug)
+    assert wrong == "spoon carried to mug"
+    assert down_into_mug[k][2] > p_mug[2] + 0.1  # seen on the way down, well above it
+    across_high = np.array([0.19, -0.06, 1.12]) + s * ([0.22, -0.2, 1.12] - np.array(
+        [0.19, -0.06, 1.12]))
+    assert first_wrong(across_high) is None
+    down_into_pitcher = p_pitcher + [0.0, 0.0, 0.37] - s * [0.0, 0.0, 0.30]
+    assert first_wrong(down_into_pitcher) is None

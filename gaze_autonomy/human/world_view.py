@@ -764,6 +764,13 @@ def _carried_to_other(view: WorldView, previous: WorldView, held: str, target: s
         if (toward > APPROACH_STEP_M and toward_target < HEADING_ELSEWHERE_RATIO * toward
                 and not rising):
             return name
+        # Lowered into it from above, the target not closed in on: the arm's carry crosses
+        # high (above ARRIVED_ABOVE_TOP_M, where nothing is "over") and comes straight down
+        # (make demo at 2797fc7: the spoon grasped 14 cm from the mug, lifted 37 cm, carried
+        # across at the top and lowered into the mug while the person wanted the pitcher,
+        # 15 s, unvetoed: no step closed in horizontally while over the mug).
+        if before[2] - point[2] > APPROACH_STEP_M and toward_target <= APPROACH_STEP_M:
+            return name
     return ""
 
 
