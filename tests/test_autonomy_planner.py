@@ -424,10 +424,17 @@ def test_a_set_down_leaves_the_object_where_it_can_be_grasped_again(cap_lifted, 
     assert isinstance(again, Plan), again.reason
     # Where it lies, it is graspable; 1.5 m out, beyond the arm's reach, it is not.
     X_cap = down.object_poses_W["spray_bottle_cap"]
-    assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap, down.q)
+    assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap)
     far = X_cap.copy()
     far[:2, 3] += (1.5, 0.0)
-    assert not planner._graspable_at(snapshot, "spray_bottle_cap", far, down.q)
+    assert not planner._graspable_at(snapshot, "spray_bottle_cap", far)
+    # Where the loop left it (tests/data/cleaning_sponge_cap_unreachable.json) the check
+    # says what the reach finds: no pre-grasp from the home posture, and the reach refused.
+    stuck = _loop_state("cleaning_sponge_cap_unreachable.json")
+    assert not planner._graspable_at(stuck, "spray_bottle_cap",
+                                     stuck.object_poses_W["spray_bottle_cap"])
+    assert isinstance(planner.plan(stuck, PrimitiveRequest("reach", "spray_bottle_cap")),
+                      Refusal)
     # A spot where it could not be grasped again is no spot: the set-down that took it is
     # refused there, with the reason.
     spot = first.post.params["spot_W"]
