@@ -424,15 +424,19 @@ def test_a_set_down_leaves_the_object_where_it_can_be_grasped_again(cap_lifted, 
     assert isinstance(again, Plan), again.reason
     # Where it lies, it is graspable; 1.5 m out, beyond the arm's reach, it is not.
     X_cap = down.object_poses_W["spray_bottle_cap"]
-    assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap)
+    assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap, down.q)
     far = X_cap.copy()
     far[:2, 3] += (1.5, 0.0)
-    assert not planner._graspable_at(snapshot, "spray_bottle_cap", far)
-    # Where the loop left it (tests/data/cleaning_sponge_cap_unreachable.json) the check
-    # says what the reach finds: no pre-grasp from the home posture, and the reach refused.
+    assert not planner._graspable_at(snapshot, "spray_bottle_cap", far, down.q)
+    # Where the loop left it (tests/data/cleaning_sponge_cap_unreachable.json, 55 s after a
+    # set-down whose check found the pre-grasp from the retreat's own posture) the check,
+    # seeded from where the arm is now, says what the reach finds: no pre-grasp, refused.
+    # (Seeding the set-down's check from the home posture alone, as a reach from anywhere
+    # has, chose another spot in the intent cleaning sponge, from which the cap's move over
+    # the bottle was refused: 10/16; left as it is, the case still open.)
     stuck = _loop_state("cleaning_sponge_cap_unreachable.json")
     assert not planner._graspable_at(stuck, "spray_bottle_cap",
-                                     stuck.object_poses_W["spray_bottle_cap"])
+                                     stuck.object_poses_W["spray_bottle_cap"], stuck.q)
     assert isinstance(planner.plan(stuck, PrimitiveRequest("reach", "spray_bottle_cap")),
                       Refusal)
     # A spot where it could not be grasped again is no spot: the set-down that took it is

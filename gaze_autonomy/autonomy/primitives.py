@@ -956,7 +956,8 @@ class PrimitivePlanner:
                 except _Refuse as e:
                     reasons.append(f"spot {np.round(spot, 3).tolist()}: {e}")
                     continue
-                if not self._graspable_at(snapshot, held, scene.X_WO(held, end.q)):
+                if not self._graspable_at(snapshot, held, scene.X_WO(held, end.q),
+                                          retreat.final.q):
                     reasons.append(f"spot {np.round(spot, 3).tolist()}: the {held} could not "
                                    "be grasped again there")
                     continue
@@ -1015,17 +1016,13 @@ class PrimitivePlanner:
         return (np.linalg.norm(p + v - self.reach_centre_W, axis=1)
                 <= self.set_down_reach_m + slack)
 
-    def _graspable_at(self, snapshot, held, X_WO) -> bool:
+    def _graspable_at(self, snapshot, held, X_WO, q_seed) -> bool:
         """Whether ``held``, let go at ``X_WO``, could be reached for again: the pre-grasp of
-        one of its grasp frames has an IK solution with the hand empty, solved from the home
-        posture (a seed every reach has: one found only from the set-down's own posture is
-        not found by a reach from elsewhere). A set-down left the spray bottle's cap where no
-        reach could meet its pre-grasp (closed loop, cleaning sponge, recogniser, seed 0:
-        "point 0 of gripper misses its tolerance by 50.7 mm", refused until the run's end,
-        the cap never screwed on; at 2797fc7 the check seeded from the retreat's end found
-        the pre-grasp there, and the reach 55 s later from home and its own posture did not)."""
+        one of its grasp frames has an IK solution with the hand empty. A set-down turned
+        the spray bottle's cap where no pre-grasp orientation could be met (closed loop,
+        cleaning sponge, recogniser, seed 0: "orientation of gripper misses its tolerance by
+        75 mrad", refused until the run's end, the cap never screwed on)."""
         released = {**snapshot.object_poses_W, held: X_WO}
-        q_seed = self.q_home
         empty = self.world.posed(WorldSnapshot(q_seed, released))
         for frame in geo.grasp_frame_names(held):
             X_pre = X_WO @ geo.frame_in_object(held, frame) @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
