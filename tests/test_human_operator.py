@@ -1003,6 +1003,10 @@ def test_the_spray_bottle_carried_off_its_aim_is_wrong_as_it_goes_when_a_spray_i
     assert k is not None
     drift = np.linalg.norm(carried[k - 30].pose("spray_bottle")[0] - start)
     assert SPRAY_DRIFT_M < drift < SPRAY_DRIFT_M + 0.01
+    # Left by the move at its farthest, 25-27 cm off, it has settled all the same.
+    off = P_SPONGE + [-0.265, 0.0, 0.04]
+    away = [view(k * DT, p) for k, p in enumerate([off] * 30 + list(off + s * (spot - off)))]
+    assert _first_taken_from_act(spray, away) is not None
     # Farther off than the arm's move leaves it, it is carried nearer first: not settled.
     far = P_SPONGE + [-0.35, 0.0, 0.04]
     nearer = [view(k * DT, p) for k, p in enumerate([far] * 30 + list(far + s * (start - far)))]

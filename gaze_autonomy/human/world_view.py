@@ -599,8 +599,11 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
 # the seat rules above instead).
 WORKED_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
 # A spray bottle settles for its spray within this of the sponge (m): the arm's move leaves it
-# 15-25 cm off; one farther off (the act region reaches SPRAY_RANGE_M) is carried nearer first.
-SPRAY_SETTLED_RANGE_M = 0.25
+# 15-25 cm off (frame origins; its spray is planned from up to 27 cm); one farther off (the act
+# region reaches SPRAY_RANGE_M) is carried nearer first. At 0.25 a bottle the move left 25 cm
+# off settled or not by a millimetre (cleaning sponge, recogniser, nudge, seed 0, 2797fc7: the
+# set-down instead of the spray ran 19 s, seen only at the table).
+SPRAY_SETTLED_RANGE_M = 0.30
 # How far a settled spray bottle's tilt pivot (SPRAY_PIVOT_M above its base on its axis: the
 # arm tilts the upright bottle about that point to spray) may drift before it is seen taken
 # away from its aim (m).
