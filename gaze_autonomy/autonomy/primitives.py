@@ -1168,11 +1168,13 @@ class PrimitivePlanner:
             d = snapshot.object_poses_W[target][:2, 3] - X_WH[:2, 3]
             ok = np.hypot(*d) <= max(SPRAY_DISTANCES_M) + AT_TARGET_TOL_M
             where = f"it is not within spraying range of the {target}"
-            try:
-                nozzle, p_T = self._spray_target(snapshot, held, target)
-            except _Refuse:  # no sprayer on it: the spray says so itself
-                nozzle = None
-            if ok and nozzle is not None:
+            nozzle = None
+            if ok:
+                try:
+                    nozzle, p_T = self._spray_target(snapshot, held, target)
+                except _Refuse:  # no sprayer on it: the spray says so itself
+                    pass
+            if nozzle is not None:
                 miss = self._spray_aim(nozzle, p_T, X_WH)[3]
                 ok = miss <= AIM_TOL_M
                 where = (f"no tilt aims its nozzle at the {target} from here, the best misses "
