@@ -428,12 +428,9 @@ def test_a_set_down_leaves_the_object_where_it_can_be_grasped_again(cap_lifted, 
     far = X_cap.copy()
     far[:2, 3] += (1.5, 0.0)
     assert not planner._graspable_at(snapshot, "spray_bottle_cap", far, down.q)
-    # Where the loop left it (tests/data/cleaning_sponge_cap_unreachable.json, 55 s after a
-    # set-down whose check found the pre-grasp from the retreat's own posture) the check,
-    # seeded from where the arm is now, says what the reach finds: no pre-grasp, refused.
-    # (Seeding the set-down's check from the home posture alone, as a reach from anywhere
-    # has, chose another spot in the intent cleaning sponge, from which the cap's move over
-    # the bottle was refused: 10/16; left as it is, the case still open.)
+    # Where the loop left it (tests/data/cleaning_sponge_cap_unreachable.json, 55 s after
+    # the cap's set-down, once the spray bottle had been set down in its way in: next test)
+    # the check says what the reach finds: no pre-grasp, refused.
     stuck = _loop_state("cleaning_sponge_cap_unreachable.json")
     assert not planner._graspable_at(stuck, "spray_bottle_cap",
                                      stuck.object_poses_W["spray_bottle_cap"], stuck.q)
@@ -448,6 +445,33 @@ def test_a_set_down_leaves_the_object_where_it_can_be_grasped_again(cap_lifted, 
     refused = planner.plan(snapshot, request)
     assert isinstance(refused, Refusal)
     assert "could not be grasped again there" in refused.reason, refused.reason
+
+
+def test_a_set_down_leaves_the_last_way_in_to_another_objects_grasp_free(cap_lifted):
+    """The closed loop's cleaning sponge (recogniser, seed 0, 92 s): the spray bottle was set
+    down between the robot and the cap lying on the table, on the way in to the cap's only
+    (side) grasp, and every later reach for the cap was refused (95 vetoed triggers, the run
+    stalled at the cap). Spots on the last way in to another object's grasp are not free: the
+    bottle goes elsewhere near the gaze point, and the cap is reached afterwards."""
+    import json
+    from pathlib import Path
+
+    planner, _ = cap_lifted
+    state = _loop_state("cleaning_sponge_bottle_set_down_by_cap.json")
+    gaze = np.array(json.loads((Path(__file__).parent / "data" /
+                                "cleaning_sponge_bottle_set_down_by_cap.json").read_text())
+                    ["gaze_point_W"])
+    # Where it had been set down (0.399, 0.005) is on the cap's way in.
+    ways = planner._grasp_corridors(state, "spray_bottle")["spray_bottle_cap"]
+    assert len(ways) == 1
+    assert geo.polygon_distances(np.array([[0.399, 0.005]]), ways[0])[0] == 0.0
+    plan = planner.plan(state, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+    assert isinstance(plan, Plan), plan.reason
+    spot = plan.post.params["spot_W"]
+    assert np.linalg.norm(spot - gaze[:2]) < 0.15
+    after = planned_outcome(planner.world, state, plan)
+    reach = planner.plan(after, PrimitiveRequest("reach", "spray_bottle_cap"))
+    assert isinstance(reach, Plan), reach.reason
 
 
 def test_a_screw_with_the_cap_off_its_seat_inserts_it_first(cap_lifted):
@@ -734,3 +758,39 @@ def test_a_close_pass_between_two_check_points_refuses_the_path(planner, monkeyp
                         (-0.0005, -0.00025))
     with pytest.raises(_Refuse, match="an arm link passes -0.2 mm"):
         planner._path_clearance(scene, path, [q1])
+
+
+def test_an_arm_link_starting_nearer_than_its_clearance_may_move_away_but_not_closer(
+        cap_lifted):
+    """`execute`, cleaning sponge (tests/data/cleaning_sponge_cap_grasped_by_sponge.json): the
+    cap grasped where it lay, the bracelet came to rest 2.96 mm above the sponge (planned
+    4 mm, the arm's tracking), and every move from there was refused ("an arm link passes
+    3.0 mm"): 10 of 16 primitives. A path starting nearer than ARM_LINK_CLEARANCE_M keeps to
+    where it starts (less ARM_LINK_START_SLACK_M, not below ARM_LINK_FLOOR_M): the move to
+    the bottle plans, and a motion lowering the wrist toward the sponge is still refused."""
+    from gaze_autonomy.autonomy.ik import GRIPPER, pose_goal
+    from gaze_autonomy.autonomy.primitives import (
+        ARM_LINK_CLEARANCE_M,
+        ARM_LINK_FLOOR_M,
+        JointState,
+        _Refuse,
+    )
+
+    planner, _ = cap_lifted
+    state = _loop_state("cleaning_sponge_cap_grasped_by_sponge.json")
+    scene = planner.world.posed(state)
+    with scene.ignoring(planner._resting_pairs(state, state.held)), scene.drake_filtered():
+        start_arm = scene.clearances_m(state.q, 0.01)[1]
+    assert ARM_LINK_FLOOR_M < start_arm < ARM_LINK_CLEARANCE_M
+    move = planner.plan(state, PrimitiveRequest("move", "spray_bottle"))
+    assert isinstance(move, Plan), move.reason
+    # Down 2.5 mm (the bracelet toward the sponge; the held cap's pairs with the table, where
+    # it rests, ignored as a lift ignores them): below where it starts, refused.
+    resting = planner._resting_pairs(state, state.held)
+    X_down = geo.translated(scene.X_WG(state.q), (0.0, 0.0, -0.0025))
+    down = planner._ik(scene, pose_goal("down", GRIPPER, X_down, tol_m=0.0003,
+                                        min_distance_m=-0.01, ignore_pairs=resting),
+                       state.q, state.q)
+    start = JointState(np.asarray(state.q), np.zeros(7), np.zeros(7))
+    with pytest.raises(_Refuse, match="an arm link passes"):
+        planner._trajectory(scene, start, [down.q], ignore=resting, label="down")

@@ -51,7 +51,14 @@ from gaze_autonomy.autonomy.trajectory import (
 from gaze_autonomy.autonomy.world import PlanningWorld, WorldSnapshot
 from gaze_autonomy.errors import allowed
 from gaze_autonomy.scene.arm import GRIPPER_STROKE_M, JERK_RAMP_TIME_S
-from gaze_autonomy.scene.catalogue import SUPPORT_SURFACE_NAME, TABLE_TOP_SIZE_M, object_spec
+from gaze_autonomy.scene.catalogue import (
+    GRIPPER_FINGER_THICKNESS_M,
+    GRIPPER_FINGERTIP_BEYOND_PINCH_M,
+    GRIPPER_MAX_OPENING_M,
+    SUPPORT_SURFACE_NAME,
+    TABLE_TOP_SIZE_M,
+    object_spec,
+)
 
 VERBS = ("reach", "move", "set_down", "manipulate")
 TABLE = SUPPORT_SURFACE_NAME
@@ -108,6 +115,15 @@ PATH_SAMPLE_S = 0.02
 # grasp of the spray bottle after the cap's set-down missed its orientation by 0.7 mrad (the
 # links pushed 8 mm off), and a screw right after an insert passed 5.8 mm from the bottle.
 ARM_LINK_CLEARANCE_M = 0.004
+# A path that starts with an arm link nearer than that (the arm's tracking error at the end
+# of the last primitive; only then) may not come nearer than where it starts, less
+# ARM_LINK_START_SLACK_M (the check points' own spread), and never below ARM_LINK_FLOOR_M
+# (the monitor's 1 mm and 1 mm of tracking): the bracelet came to rest 2.96 mm above the
+# sponge after the grasp of the cap lying beside it (planned 4 mm), and every lift from
+# there was refused ("an arm link passes 3.0 mm from something"; `execute`, cleaning
+# sponge: 10 of 16 primitives). Moving away, a tracking lag keeps the link nearer its start.
+ARM_LINK_START_SLACK_M = 0.0002
+ARM_LINK_FLOOR_M = 0.002
 # Transits (free space, the empty gripper) keep the whole robot, the hand included, this far
 # from everything (elsewhere the hand may touch what it works with): the closed loop's
 # retargeted reach brushed the spray bottle with a finger bar (planned 1.2 mm) and pushed it,
@@ -129,6 +145,13 @@ SET_DOWN_GOAL_CLEARANCE_M = 0.001
 # How far from upright a set-down object may be released (it settles onto its feet).
 SET_DOWN_TILT_RAD = np.deg2rad(4.0)
 SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
+# A set-down spot may not take the last way to another object's grasp: the box the open
+# gripper sweeps from PRE_GRASP_M (plus the hand back to joint 7's origin) behind a grasp frame
+# to its fingertips, seen from above (half-sizes in the grasp frame's x and y: the palm and
+# bracelet, the open fingers). The cleaning sponge's spray bottle, set down between the cap
+# lying on the table and the robot, left the cap's only (side) grasp without a way in: every
+# later reach for the cap was refused (closed loop, recogniser, seed 0: 95 vetoed triggers).
+GRASP_CORRIDOR_HALF_M = (0.045, GRIPPER_MAX_OPENING_M / 2 + GRIPPER_FINGER_THICKNESS_M)
 # Distinct free spots tried (each with every quarter turn of the object that fits there),
 # nearest the gaze point first, 4 cm apart: 24 cover the table within ~12 cm of the gaze
 # point (the arm may reach an object's upright pose only on one side of it: a cap held from
@@ -431,7 +454,8 @@ class PrimitivePlanner:
     def _path_clearance(self, scene, trajectory, waypoints, ignore=(), hand_clearance_m=None):
         """The path's clearance: signed distance at its waypoints, and minus the deepest
         penetration found along it; arm links closer than ``ARM_LINK_CLEARANCE_M`` to
-        anything refuse it, and so does the whole robot closer than ``hand_clearance_m``
+        anything refuse it (or than where they start if that is nearer, down to
+        ``ARM_LINK_FLOOR_M``), and so does the whole robot closer than ``hand_clearance_m``
         (None: the hand may touch), or than where it starts if that is nearer. The check
         points (``path_check_points``) and, where they are too near for their spacing to
         vouch for the stretch between them (``_motion_bound_m``), points between them."""
@@ -446,6 +470,8 @@ class PrimitivePlanner:
                        + 0.5 * float(np.max(bound, initial=0.0)) + PATH_REFINE_M)
             found = [scene.clearances_m(qk, query_m) for qk in q]
             need_all = min(need_all, found[0][0] - PATH_REFINE_M)
+            keep_arm = (ARM_LINK_CLEARANCE_M if found[0][1] >= ARM_LINK_CLEARANCE_M
+                        else max(found[0][1] - ARM_LINK_START_SLACK_M, ARM_LINK_FLOOR_M))
             worst_all = min(d[0] for d in found)
             worst_arm = min(d[1] for d in found)
             stack = [(t[k], q[k], found[k], t[k + 1], q[k + 1], found[k + 1], bound[k])
@@ -453,13 +479,13 @@ class PrimitivePlanner:
             keep_all = max(need_all, 0.0)  # no penetration, or the transit's clearance
 
             def refused():
-                return worst_all < keep_all or worst_arm < ARM_LINK_CLEARANCE_M
+                return worst_all < keep_all or worst_arm < keep_arm
 
             while stack and not refused():
                 ta, qa, da, tb, qb, db, delta = stack.pop()
                 low = 0.5 * delta
                 if delta < PATH_REFINE_M or (min(da[0], db[0]) - low >= keep_all
-                                             and min(da[1], db[1]) - low >= ARM_LINK_CLEARANCE_M):
+                                             and min(da[1], db[1]) - low >= keep_arm):
                     continue
                 tm = 0.5 * (ta + tb)
                 qm = trajectory.value(trajectory.start_s + tm).q
@@ -470,9 +496,9 @@ class PrimitivePlanner:
             # The arm links first: a shallow penetration elsewhere (the hand may touch) must
             # not excuse them (it did: a plan passed the forearm 0.25 mm into the mug, a
             # violation in closed loop, since any penetration returned before this check).
-            if worst_arm < ARM_LINK_CLEARANCE_M:
+            if worst_arm < keep_arm:
                 raise _Refuse(f"an arm link passes {worst_arm * 1e3:.1f} mm from something (the "
-                              f"links keep {ARM_LINK_CLEARANCE_M * 1e3:.0f} mm)")
+                              f"links keep {keep_arm * 1e3:.1f} mm)")
             if worst_all < min(need_all, 0.0):
                 raise _Refuse(f"the path passes {-worst_all * 1e3:.1f} mm into something")
             if worst_all < need_all:
@@ -1049,6 +1075,7 @@ class PrimitivePlanner:
             return []
         c_reach, r_reach = disc
         hull = geo.hull_2d(geo.hull_vertices(held)[:, :2])
+        corridors = self._grasp_corridors(snapshot, held)
         others = [geo.hull_2d((geo.hull_vertices(n) @ X[:3, :3].T + X[:3, 3])[:, :2])
                   for n, X in snapshot.object_poses_W.items() if n != held]
         # The grid is laid around the point within reach nearest the gaze point.
@@ -1079,6 +1106,13 @@ class PrimitivePlanner:
                 # difference): its gap to o is p's distance from that polygon.
                 D = geo.hull_2d((o[:, None] - F[None]).reshape(-1, 2))
                 fits[near, j] = geo.polygon_distances(grid[near], D) >= SPOT_MARGIN_M
+            for ways in corridors.values():
+                # Blocked where the footprint meets every one of an object's ways in.
+                blocked = np.ones(len(grid), dtype=bool)
+                for corridor in ways:
+                    D = geo.hull_2d((corridor[:, None] - F[None]).reshape(-1, 2))
+                    blocked &= geo.polygon_distances(grid, D) <= 0.0
+                fits[:, j] &= ~blocked
         spots, positions = [], []
         for p, row in zip(grid, fits, strict=True):
             # Spread the candidates: a spot 4 cm from one already taken adds little.
@@ -1089,6 +1123,31 @@ class PrimitivePlanner:
             if len(positions) >= SET_DOWN_SPOTS:
                 break
         return spots
+
+    def _grasp_corridors(self, snapshot, held) -> dict:
+        """Per other object, the outlines seen from above (convex, (K, 2) each) of the ways
+        the open gripper comes in to each of its grasp frames (``GRASP_CORRIDOR_HALF_M``),
+        where they come lower than ``held`` standing on the table reaches up."""
+        top_z = self.table_z + SET_DOWN_LIFT_M + float(np.ptp(geo.hull_vertices(held)[:, 2]))
+        back = PRE_GRASP_M + float(np.linalg.norm(self.p_G_wrist))
+        hx, hy = GRASP_CORRIDOR_HALF_M
+        box_G = np.array([(x, y, z, 1.0) for x in (-hx, hx) for y in (-hy, hy)
+                          for z in (-back, GRIPPER_FINGERTIP_BEYOND_PINCH_M)])
+        corridors = {}
+        for name, X_WO in snapshot.object_poses_W.items():
+            if name == held:
+                continue
+            ways = []
+            for frame in geo.grasp_frame_names(name):
+                box_W = (X_WO @ geo.frame_in_object(name, frame) @ box_G.T).T[:, :3]
+                if np.min(box_W[:, 2]) < top_z:
+                    ways.append(geo.hull_2d(box_W[:, :2]))
+                else:  # a way in above the held object: it cannot be taken by it
+                    ways = []
+                    break
+            if ways:
+                corridors[name] = ways
+        return corridors
 
     def _retreat(self, scene, end: JointState, snapshot):
         X_WG = scene.X_WG(end.q)
