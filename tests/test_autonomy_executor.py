@@ -329,3 +329,67 @@ def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_firs
         (record,) = state.records
         assert record.outcome == "refused" and "bowl is not in the mug" in record.detail
         assert np.array_equal(arm(executor, context), held_still)  # no motion
+
+
+def test_a_manipulation_with_none_left_counts_for_the_one_left(parts):
+    """The cleaning sponge (recogniser, nudge, seed 0): holding the spray bottle by the sponge,
+    the recogniser fired "manipulate mug" (its pour done) and "manipulate spray_bottle_cap"
+    seven times, each refused, and the spray never fired. With ``manipulation_left`` the
+    probability of a manipulation the recipe has none of left for the held object counts
+    for its one manipulation left; with two left, a script's hint, nothing held, or the
+    option off, the pairs stay as they are."""
+    from dataclasses import replace
+
+    handles, _, planner = parts
+    p = {("manipulate", "mug"): 0.5, ("manipulate", "spoon"): 0.2, ("reach", "pitcher"): 0.1,
+         ("manipulate", "pitcher"): 0.1}
+
+    def left(hint, held="spoon", config=CONFIG):
+        executor = PrimitiveExecutor(planner, handles, config)
+        context = executor.CreateDefaultContext()
+        executor.GetInputPort("subverb").FixValue(context, AbstractValue.Make(hint))
+        return executor._manipulation_left(context, p, held)
+
+    out = left("mug=none;pitcher=stir;pitcher_lid=none")
+    assert out[("manipulate", "pitcher")] == pytest.approx(0.8)  # 0.1 + the mug's and spoon's
+    assert out[("manipulate", "mug")] == 0.0 and out[("manipulate", "spoon")] == 0.0
+    assert out[("reach", "pitcher")] == 0.1
+    assert left("mug=drop;pitcher=stir;pitcher_lid=none") == p  # two left: which one?
+    assert left("stir") == p  # a script's hint says nothing of the other targets
+    assert left("mug=none;pitcher=stir", held="") == p
+    assert left("mug=none;pitcher=stir",
+                config=replace(CONFIG, manipulation_left=False)) == p
+
+
+def test_a_manipulation_with_none_left_moves_to_the_one_left_first(parts):
+    """Holding the spoon, with only the mug's stir left, "manipulate pitcher" fires: the
+    executor plans the move to the mug (the manipulation left, moved to first)."""
+    from gaze_autonomy.autonomy.primitives import PrimitiveRequest
+
+    handles, _, planner = parts
+    reach = planner.plan(planner.world.initial_snapshot(), PrimitiveRequest("reach", "spoon"))
+    q_grasp = reach.stages[1].trajectory.final.q
+    station, station_handles = build_station(load_scenario("powdered_drink"))
+    station_context = station.CreateDefaultContext()
+    station_handles.plant.SetPositions(
+        station_handles.plant.GetMyMutableContextFromRoot(station_context),
+        station_handles.arm_instance, q_grasp)
+    poses = station.GetOutputPort("body_poses").Eval(station_context)
+    executor = PrimitiveExecutor(planner, handles, CONFIG)
+    context = executor.CreateDefaultContext()
+    set_intent(executor, context, "manipulate", "pitcher", 1.0)
+    executor.GetInputPort("subverb").FixValue(
+        context, AbstractValue.Make("mug=stir;pitcher=none;pitcher_lid=none"))
+    executor.GetInputPort("gaze_point").FixValue(context, np.full(3, np.nan))
+    executor.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
+    executor.GetInputPort("arm_state").FixValue(context, np.concatenate([q_grasp, np.zeros(7)]))
+    executor.GetInputPort("gripper_state").FixValue(context, [0.0, 0.0])
+    executor.GetInputPort("grasp_state").FixValue(context, [float(handles.object_index("spoon"))])
+    executor.GetInputPort("buttons").FixValue(context, np.zeros(3))
+    simulator = Simulator(executor, context)
+    t = 0.0
+    while mode(executor, context) != Mode.EXECUTING:
+        t += CONFIG.period_s
+        simulator.AdvanceTo(t)
+        assert t < 1.0, executor.state(context).records
+    assert executor.state(context).modes.active == ("move", "mug")

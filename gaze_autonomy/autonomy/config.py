@@ -60,6 +60,10 @@ class ExecutorConfig:
     # precondition, the move of the held object there; the manipulation, never spent, can
     # fire once it is there.
     move_before_manipulate: bool = True
+    # The probability of a manipulation the recipe has none of left for the held object
+    # (its subverb hint 'none', or a target the hint does not name) counts for the held
+    # object's one manipulation left, where exactly one target has one.
+    manipulation_left: bool = True
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
     # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).

@@ -18,11 +18,13 @@ from gaze_autonomy.autonomy import postconditions
 from gaze_autonomy.autonomy.config import ExecutorConfig
 from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance, needs_confirm
 from gaze_autonomy.autonomy.primitives import (
+    NO_SUBVERB_LEFT,
     TABLE,
     Plan,
     PrimitivePlanner,
     PrimitiveRequest,
     held_load,
+    subverb_hint_for,
 )
 from gaze_autonomy.autonomy.trajectory import JointState, JointTrajectory, plan_stop
 from gaze_autonomy.autonomy.world import WorldSnapshot
@@ -285,6 +287,32 @@ class PrimitiveExecutor(LeafSystem):
             return frozenset({modes.candidate})
         return frozenset()
 
+    def _manipulation_left(self, context, probabilities: dict, held: str) -> dict:
+        """With ``manipulation_left``: the probability of a manipulation the recipe has none
+        of left for the held object (a per-target subverb hint, ``RecipeSubverb``'s, saying
+        ``NO_SUBVERB_LEFT`` there or not naming the target) counts for the held object's one
+        manipulation left, where exactly one target has one; the refused pair's is 0. The
+        recogniser names the act but not always its target (the spray bottle by the sponge,
+        "manipulate mug" after the pour), and the planner would refuse that pair each time."""
+        if not self._config.manipulation_left or not held:
+            return probabilities
+        hint = self._subverb.Eval(context)
+        if "=" not in hint:
+            return probabilities
+        left = [name for name, _, subverbs in (e.partition("=") for e in hint.split(";"))
+                if subverbs and subverbs != NO_SUBVERB_LEFT]
+        if len(left) != 1:
+            return probabilities
+        to = ("manipulate", left[0])
+        out = dict(probabilities)
+        for key, p in probabilities.items():
+            if (key[0] == "manipulate" and key != to and math.isfinite(p) and p > 0.0
+                    and subverb_hint_for(hint, key[1]) in ("", NO_SUBVERB_LEFT)):
+                p_to = out.get(to, 0.0)
+                out[to] = (p_to if math.isfinite(p_to) else 0.0) + p
+                out[key] = 0.0
+        return out
+
     def _moves_first(self, context, state: ExecutorState, t: float, probabilities: dict,
                      held: str) -> dict:
         """With ``move_before_manipulate``: the probability of a manipulation of a target the
@@ -349,8 +377,9 @@ class PrimitiveExecutor(LeafSystem):
         safety_stop = (self._safety_stop.HasValue(context)
                        and self._safety_stop.Eval(context)[0] > 0.5)
         X_WO, held, held_index, _ = self._observe(context)
-        probabilities = self._moves_first(context, state, t, self._probability_dict(context),
-                                          held)
+        probabilities = self._moves_first(
+            context, state, t, self._manipulation_left(context, self._probability_dict(context),
+                                                       held), held)
         q = np.asarray(self._arm.Eval(context)[:7])
         modes = state.modes
         plan_ok, plan_reason, plan = None, "", None

@@ -61,6 +61,15 @@ allowable_only: false
 # closed loop (instant coffee, seed 0) "manipulate mug" fired 30 times after the scoop and was
 # refused each time while the intended "move mug" never fired.
 move_before_manipulate: true
+# The probability of a manipulation the recipe has none of left for the held object (its
+# subverb hint is 'none' there: the pour done, the bottle's cap) counts for the held object's
+# one manipulation left, where exactly one target has one (then, with move_before_manipulate,
+# for the move there while it is not there yet). The recogniser names the act but not always
+# its target: holding the spray bottle by the sponge it fired "manipulate mug" (pour done)
+# and "manipulate spray_bottle_cap" 7 times, each refused, while the spray never fired
+# (cleaning sponge, recogniser, nudge, seed 0, e33a0f7; 14 of 16). A hint that is not per
+# target (a script's) leaves the pairs as they are.
+manipulation_left: true
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
