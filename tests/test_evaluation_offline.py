@@ -151,7 +151,8 @@ def test_the_data_fingerprint_is_the_same_for_the_same_data_written_on_another_m
     meta = {"subject": "s01", "objects": [{"name": "mug", "center_of_mass": [0.0053, 7e-18]}]}
 
     def fingerprint(u, body="head", com=7e-18, y=-0.0):
-        (tmp_path / "gaze.csv").write_text(f"t,u,v,confidence\n0.0,{u!r},87.5,0.93\n")
+        (tmp_path / "gaze.csv").write_text(
+            f"t,u,v,confidence\n0.0,{u!r},87.5,0.93\n0.0167,,,0.0\n")  # a blink: no gaze
         (tmp_path / "poses.csv").write_text(
             f"t,body,x,y,z,qw,qx,qy,qz\n0.0,{body},0.1,{y!r},0.7,1.0,0.0,0.0,0.0\n")
         (tmp_path / "labels.csv").write_text(

@@ -6,7 +6,7 @@ import pytest
 from gaze_autonomy.activity_objects import activity_path
 from gaze_autonomy.errors import RecordingError
 from gaze_autonomy.features.config import FeatureConfig
-from gaze_autonomy.features.dataset import load_trials, windows
+from gaze_autonomy.features.dataset import load_trials, trial_folders, windows
 from gaze_autonomy.features.windows import gather_windows
 from gaze_autonomy.recording.io import read_recording
 
@@ -59,6 +59,35 @@ def test_subjects_paths_and_the_cache(tiny_corpus, trials, tmp_path):
         assert a.fingerprint == c.fingerprint and a.objects == c.objects
     with pytest.raises(RecordingError, match="no trial of activity instant_coffee"):
         load_trials(tiny_corpus, "instant_coffee", CONFIG)
+
+
+def test_the_cache_is_kept_for_the_same_data_written_on_another_machine(tiny_corpus, tmp_path):
+    """The cache key (and a model card's data fingerprint) hashes what a recording says,
+    numbers rounded (recording.fingerprint), not its bytes: the same corpus regenerated on
+    another CPU, whose last bits differ, keeps its cache; a changed gaze sample does not."""
+    import shutil
+
+    from gaze_autonomy.recording.fingerprint import recording_fingerprint
+
+    folder = tmp_path / "trial"
+    shutil.copytree(next(f for f in trial_folders(tiny_corpus)
+                         if "powdered_drink" in f.name), folder)
+    first = recording_fingerprint(folder)
+    gaze = folder / "gaze.csv"
+    header, first_row, rest = gaze.read_text().split("\n", 2)
+    cells = first_row.split(",")
+    u = header.split(",").index("u")
+    x = float(cells[u])
+
+    def with_u(value):
+        cells[u] = repr(value)
+        gaze.write_text("\n".join([header, ",".join(cells), rest]))
+        return recording_fingerprint(folder)
+
+    assert with_u(float(np.nextafter(x, np.inf))) == first  # one ulp: another machine
+    assert with_u(x + 1e-3) != first  # a millipixel: other data
+    one = load_trials(folder, "powdered_drink", CONFIG, cache_dir=tmp_path / "cache")
+    assert one[0].fingerprint == recording_fingerprint(folder)
 
 
 def test_dominant_hand_features_empty_the_other_hand_s_block(tiny_corpus, trials):

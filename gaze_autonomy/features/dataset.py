@@ -36,12 +36,12 @@ from gaze_autonomy.features.windows import (
 from gaze_autonomy.gaze.gaze_table import GazeConfig, GazeTable, compute_gaze_table
 from gaze_autonomy.gaze.targets import targets_from_recording
 from gaze_autonomy.io_atomic import write_bytes_atomic
+from gaze_autonomy.recording.fingerprint import recording_fingerprint
 from gaze_autonomy.recording.io import META_FILE, read_recording
 from gaze_autonomy.recording.labels import step_labels
 from gaze_autonomy.recording.types import Recording
 
 CACHE_FORMAT = 1
-_RECORDING_FILES = ("meta.json", "gaze.csv", "poses.csv", "labels.csv")
 
 
 @dataclass
@@ -82,16 +82,6 @@ class TrialFeatures:
         k = np.clip(target_class, 0, self.order.shape[1] - 1)
         names = self.order[step, k]
         return np.where(support, self.support, np.where(target_class < 0, "", names))
-
-
-def recording_fingerprint(folder: Path) -> str:
-    """sha256 of a recording's files (meta, gaze, poses, labels), hex."""
-    h = hashlib.sha256()
-    for name in _RECORDING_FILES:
-        path = Path(folder) / name
-        h.update(name.encode())
-        h.update(path.read_bytes() if path.is_file() else b"<absent>")
-    return h.hexdigest()
 
 
 def _activity_columns(table: GazeTable, objects: tuple[str, ...], support: str, where: str):
