@@ -83,6 +83,25 @@ def test_confirm_required_waits_in_armed_until_confirm():
     assert run(stream, config)[-1].mode == Mode.PLANNING
 
 
+def test_a_confirm_held_from_before_a_pair_armed_does_not_confirm_it():
+    """Instant coffee, recogniser with confirm, seed 0: the operator's confirm for the
+    "manipulate coffee_can" shown was still down when "set down" armed, and the set-down was
+    planned at once (a wrong execution). A confirm counts from a press that begins while the
+    pair is armed: held from before, it must be released and pressed again."""
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, confirm_required=True)
+    SET_DOWN = ("set_down", "table")
+    held = steady(SET_DOWN, 0.9, 0.0, 0.5, confirm=True)  # pressed before and as it arms
+    states = run(held, config)
+    assert Mode.ARMED in modes(states) and Mode.PLANNING not in modes(states)
+    released = held + steady(SET_DOWN, 0.9, 0.5, 0.6)
+    assert run(released, config)[-1].mode == Mode.ARMED
+    again = released + [(0.6, {SET_DOWN: 0.9}, {"confirm": True})]
+    last = run(again, config)[-1]
+    assert last.mode == Mode.PLANNING and last.active == SET_DOWN
+    # Without confirm mode a held confirm changes nothing: the pair fires after its dwell.
+    assert Mode.PLANNING in modes(run(held, CONFIG))
+
+
 def test_veto_while_armed_drops_the_pair_until_it_falls():
     config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, confirm_required=True)
     before = steady(REACH_SPOON, 0.9, 0.0, 0.5)

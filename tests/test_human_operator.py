@@ -787,6 +787,35 @@ def test_the_same_pair_proposed_for_the_next_primitive_is_confirmed_again(statio
     assert again, "the scoop's proposal (the same pair) was not confirmed"
 
 
+def test_a_press_answers_only_the_proposal_still_shown(station):
+    """Confirm mode (instant coffee, recogniser, seed 0): a proposal replaced before the
+    operator's reaction time had passed was answered anyway, the confirm meant for
+    "manipulate pitcher" going to what was shown next. The operator presses only for the
+    proposal still shown: the intended one replaced at once by another gets neither a
+    confirm nor that proposal's veto; shown long enough, it is confirmed."""
+    w = HandWorld(station)
+    stir = 5
+    w.held = w.handles.object_index("spoon")
+    w.put("spoon", lifted(w.X_WO["pitcher"], 0.05))
+    w.skip_to(stir)
+    wanted = [float(VERBS.index("manipulate")), float(w.column("pitcher"))]
+    other = [float(VERBS.index("set_down")), float(w.column("table"))]
+    reaction = w.operator.setup.traits.reaction_s
+    t0 = w.context.get_time()
+    w.operator.GetInputPort("proposal").FixValue(w.context, wanted)
+    w.run(t0 + 0.3 * reaction)  # shown for less than the reaction time...
+    w.operator.GetInputPort("proposal").FixValue(w.context, [math.nan, math.nan])
+    samples = w.run(t0 + 1.5)  # ... then nothing shown: no press at all
+    assert not [s for s in samples if s["buttons"][0] > 0 or s["buttons"][1] > 0]
+    t1 = w.context.get_time()
+    w.operator.GetInputPort("proposal").FixValue(w.context, other)
+    w.run(t1 + 0.3 * reaction)  # the other one, replaced by the wanted one before its veto
+    w.operator.GetInputPort("proposal").FixValue(w.context, wanted)
+    samples = w.run(t1 + 1.5)
+    assert not [s for s in samples if s["buttons"][1] > 0], "the other's veto hit the wanted"
+    assert [s for s in samples if s["buttons"][0] > 0], "the wanted one was not confirmed"
+
+
 def test_a_wobble_is_neither_a_stop_nor_a_spray():
     """The closed loop's cleaning sponge (intent trigger): the heavy bottle wobbled in the
     gripper, its speed dipped below the rest speed for a frame while it was carried high

@@ -39,6 +39,10 @@ just done, and a pair read from it fired wrong within a second of the end (41 % 
 executions in the battery of 3cfc6b6 came within 1.5 s of a primitive's end). Not after an
 abort: a veto wants the next most likely pair at once.
 
+In confirm mode an armed pair is planned on a press of the confirm button that begins while
+it is armed: a press held from before it armed was for what was shown before it
+(``ModeState.confirm_held``).
+
 An armed pair the executor cannot plan yet (``ModeInputs.waiting``: a set-down before any
 gaze point on the table) stays armed until it can, instead of being refused and spent.
 
@@ -93,6 +97,9 @@ class ModeState:
     confirm_until_s: float = -math.inf
     # When the last primitive was done (s): no pair starts to dwell for settle_s after it.
     done_at_s: float = -math.inf
+    # Whether the confirm button has been down since the armed pair armed without a release:
+    # a press that began before it armed is not for it.
+    confirm_held: bool = False
 
 
 @dataclass(frozen=True)
@@ -269,8 +276,13 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
                            reason="veto pressed" if inputs.veto else "stop pressed")
             return _with_veto(idle, t, config) if inputs.veto else idle
         if tracked.candidate != state.candidate:
-            return replace(tracked, mode=Mode.IDLE)
-        if needs_confirm(state, t, config) and not inputs.confirm:
+            return replace(tracked, mode=Mode.IDLE, confirm_held=False)
+        # A confirm counts from a press that begins while the pair is armed (shown): one
+        # held from before is for what was shown before (a confirm meant for "manipulate
+        # coffee_can" planned the "set down" armed 0.4 s after it at once).
+        fresh = inputs.confirm and not state.confirm_held
+        tracked = replace(tracked, confirm_held=state.confirm_held and inputs.confirm)
+        if needs_confirm(state, t, config) and not fresh:
             return tracked
         if state.candidate in inputs.waiting:
             return tracked
@@ -287,5 +299,5 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         tracked = replace(tracked, candidate_since_s=settled_s)
     if (tracked.candidate is not None
             and t - tracked.candidate_since_s >= config.dwell_s - 1e-9):
-        return replace(tracked, mode=Mode.ARMED)
+        return replace(tracked, mode=Mode.ARMED, confirm_held=inputs.confirm)
     return tracked

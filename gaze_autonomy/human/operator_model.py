@@ -327,6 +327,10 @@ class OperatorState:
     proposal_seen: tuple = ()
     confirm_at_s: float = math.nan
     confirm_until_s: float = -1.0
+    # The proposals a pending confirm and a pending "proposal refused" veto answer: each is
+    # pressed only if its proposal is still the one shown when the reaction time has passed.
+    confirm_for: tuple = ()
+    veto_for: tuple = ()
     span_first: bool = True  # the next fixation is the first of a new intent
     fixation: Fixation | None = None
     saccade_from: Fixation | None = None  # the fixation being left while in a saccade
@@ -530,11 +534,21 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
             )
             if wanted:
                 state.confirm_at_s = t_s + reaction
+                state.confirm_for = seen
             elif math.isnan(state.veto_at_s) and t_s >= state.veto_quiet_until_s:
                 state.veto_at_s = t_s + reaction
                 state.veto_reason = "proposal refused"
+                state.veto_for = seen
     else:
         state.proposal_seen = ()
+    # A press answers what is shown: a proposal gone (or replaced) before the reaction time
+    # has passed is not answered. Pressed anyway, the confirm meant for "manipulate coffee_can"
+    # went to the "set down" armed 0.4 s after it, and the veto meant for a "move" removed the
+    # "manipulate" shown next (instant coffee, recogniser with confirm, seed 0).
+    if state.proposal_seen != state.confirm_for:
+        state.confirm_at_s = math.nan
+    if state.proposal_seen != state.veto_for and state.veto_reason == "proposal refused":
+        state.veto_at_s = math.nan
     if t_s >= state.veto_at_s:
         state.veto_at_s = math.nan
         state.veto_until_s = t_s + PRESS_S
