@@ -1003,7 +1003,8 @@ def test_the_spray_bottle_carried_off_its_aim_is_wrong_as_it_goes_when_a_spray_i
     down (within spraying range all the way), and the veto came only at the table. Seen once
     its pivot has gone SPRAY_DRIFT_M; the spray's own tilt about that pivot is not."""
     from gaze_autonomy.human.activity import Primitive
-    from gaze_autonomy.human.world_view import SPRAY_DRIFT_M, SPRAY_PIVOT_M, WorldView
+    from gaze_autonomy.human.world_view import SPRAY_DRIFT_M, WorldView
+    from gaze_autonomy.scene.catalogue import SPRAY_PIVOT_HEIGHT_M
 
     seat_B = _cap_seat_W() - P_BOTTLE  # the cap's origin in the (upright) bottle's frame
     start = P_SPONGE + [-0.2, 0.0, 0.04]  # 20 cm off, 4 cm above the table, nozzle (+x) aimed
@@ -1011,7 +1012,7 @@ def test_the_spray_bottle_carried_off_its_aim_is_wrong_as_it_goes_when_a_spray_i
     def view(t, p_bottle, tilt_rad=0.0):
         # Tilted about the y axis through the pivot (toward the nozzle's side, +x).
         R = RotationMatrix.MakeYRotation(tilt_rad)
-        pivot = np.asarray(p_bottle) + [0, 0, SPRAY_PIVOT_M]
+        pivot = np.asarray(p_bottle) + [0, 0, SPRAY_PIVOT_HEIGHT_M]
         p_b = pivot + R.multiply(np.asarray(p_bottle) - pivot)
         p_cap = p_b + R.multiply(seat_B)
         q_b = R.ToQuaternion().wxyz()

@@ -55,6 +55,7 @@ from gaze_autonomy.scene.catalogue import (
     GRIPPER_FINGER_THICKNESS_M,
     GRIPPER_FINGERTIP_BEYOND_PINCH_M,
     GRIPPER_MAX_OPENING_M,
+    SPRAY_PIVOT_HEIGHT_M,
     SUPPORT_SURFACE_NAME,
     TABLE_TOP_SIZE_M,
     object_spec,
@@ -1442,12 +1443,12 @@ class PrimitivePlanner:
     @staticmethod
     def _spray_aim(nozzle, p_T, X_WB):
         """(tilt, pivot, axis, miss): the tilt (0-60° in 2° steps, toward the nozzle's side,
-        about a point 10 cm above the bottle's base) that aims the sprayer's nozzle
+        about the point SPRAY_PIVOT_HEIGHT_M above the bottle's base) that aims the sprayer's nozzle
         (``_spray_target``) nearest p_T with the bottle at X_WB, and how far its line passes
         from p_T (m)."""
         p_N_B, d_N_B = nozzle
         axis = _tilt_axis(X_WB[:3, :3] @ d_N_B)
-        pivot = X_WB[:3, 3] + (0, 0, 0.1)
+        pivot = X_WB[:3, 3] + (0, 0, SPRAY_PIVOT_HEIGHT_M)
 
         def aim_error(angle):
             X = geo.rotate_about(X_WB, pivot, axis, angle)

@@ -39,6 +39,7 @@ from gaze_autonomy.human.activity import Primitive, grasp_frames
 from gaze_autonomy.human.hands import MANIPULATE_DURATION_S, working_point_local
 from gaze_autonomy.human.motion import Pose
 from gaze_autonomy.human.workspace import frame_pose
+from gaze_autonomy.scene.catalogue import SPRAY_PIVOT_HEIGHT_M
 
 # Speeds (m/s, rad/s) under which a body is at rest / above which it moves.
 REST_SPEED_M_S = 0.02
@@ -604,16 +605,15 @@ WORKED_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
 # off settled or not by a millimetre (cleaning sponge, recogniser, nudge, seed 0, 2797fc7: the
 # set-down instead of the spray ran 19 s, seen only at the table).
 SPRAY_SETTLED_RANGE_M = 0.30
-# How far a settled spray bottle's tilt pivot (SPRAY_PIVOT_M above its base on its axis: the
-# arm tilts the upright bottle about that point to spray) may drift before it is seen taken
-# away from its aim (m).
+# How far a settled spray bottle's tilt pivot (SPRAY_PIVOT_HEIGHT_M above its base on its
+# axis: the arm tilts the upright bottle about that point to spray) may drift before it is
+# seen taken away from its aim (m).
 SPRAY_DRIFT_M = 0.04
-SPRAY_PIVOT_M = 0.10
 
 
 def _settle_point_W(view: WorldView, prim: Primitive) -> np.ndarray:
     if prim.subverb == "spray":
-        return view.point(prim.held, np.array([0.0, 0.0, SPRAY_PIVOT_M]))
+        return view.point(prim.held, np.array([0.0, 0.0, SPRAY_PIVOT_HEIGHT_M]))
     return working_point_W(view, prim.held, prim.subverb)
 
 

@@ -393,6 +393,12 @@ def _coffee_can_lid() -> ObjectSpec:
     )
 
 
+# The spray: the arm tilts the upright bottle about the point this far up its axis from its
+# base (m), and the operator, watching that point, sees the bottle kept at its aim or taken
+# away (autonomy.primitives' spray, human.world_view's SPRAY_DRIFT_M).
+SPRAY_PIVOT_HEIGHT_M = 0.10
+
+
 def _spray_bottle() -> ObjectSpec:
     d = dict(
         # Rounded-rectangle body: half-depth along x (the nozzle side is +x), half-width y.
