@@ -1047,7 +1047,8 @@ def test_after_a_veto_the_way_back_to_the_act_is_not_vetoed_as_leaving():
     """Powdered drink, recogniser, seed 0: the spoon's lift out of the pitcher (a set-down
     instead of the stir) was vetoed as it cleared the rim; the arm's move back into the
     pitcher then rose first and was vetoed as "lifted out" again. The operator vetoes the
-    first lift, and after its veto no longer looks for leaving during that intent."""
+    first lift, and after its veto no longer looks for leaving during that intent, only for
+    the object carried farther from where it settled than it has come back."""
     from gaze_autonomy.human.activity import Primitive
     from gaze_autonomy.human.manipulation import tool_point
     from gaze_autonomy.human.operator_model import _update_buttons, initial_state
@@ -1079,6 +1080,21 @@ def test_after_a_veto_the_way_back_to_the_act_is_not_vetoed_as_leaving():
         state.previous_view = view
     assert len(vetoes_at) == 1 and vetoes_at[0] < 30 + 48 + 60
     assert "lifted out of pitcher" in state.veto_reason
+    # Then carried off sideways instead (another set-down, powdered drink, recogniser,
+    # seed 1: seen only at the table before): wrong once 3 cm farther than it came back.
+    away = list(path[-1] + np.linspace(0, 0.2, 120)[:, None] * [1.0, 0, 0])
+    for k, bowl in enumerate(away, start=len(path)):
+        p_spoon = bowl - tool_point("spoon")
+        view = WorldView(k * DT, names, np.vstack([p_pitcher, p_lid, p_mug, p_spoon]), q,
+                         p_spoon + [0, 0, 0.1], q[0], held=3)
+        before = state.vetoes
+        _update_buttons(setup, state, stir, view, k * DT, None, rng, np.array([0, 0, 1.6]))
+        if state.vetoes > before:
+            vetoes_at.append(k)
+        state.previous_view = view
+    assert len(vetoes_at) == 2 and "carried farther from pitcher again" in state.veto_reason
+    moved = (vetoes_at[1] - len(path)) * 0.2 / 119
+    assert 0.03 < moved < 0.12  # 3 cm, the evidence and the reaction time at 0.1 m/s
 
 
 def test_the_spoon_lowered_into_the_mug_from_above_is_wrong_when_the_pitcher_is_meant():

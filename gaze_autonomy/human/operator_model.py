@@ -99,6 +99,7 @@ from gaze_autonomy.human.world_view import (
     WorldView,
     carried_off,
     primitive_done,
+    receded_after_veto,
     settled_for_act,
     taken_from_act,
     target_distance_m,
@@ -317,6 +318,10 @@ class OperatorState:
     # for (world_view.taken_from_act): the first point seen, kept for the whole intent.
     settled_key: tuple = ()
     settled_W: np.ndarray | None = None
+    # After a veto during that intent (world_view.receded_after_veto): the nearest the held
+    # object has come back to the settled point since (m; NaN: none seen yet).
+    settled_vetoed: bool = False
+    settled_nearest_m: float = math.nan
     veto_at_s: float = math.nan
     veto_until_s: float = -1.0
     veto_quiet_until_s: float = -1.0
@@ -512,8 +517,13 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
         settled = settled_for_act(prim, view, state.previous_view)
         if settled is not None:
             state.settled_key, state.settled_W = state.intent_key, settled
+            state.settled_vetoed, state.settled_nearest_m = False, math.nan
     if not wrong and state.settled_key == state.intent_key:
-        wrong = taken_from_act(prim, view, state.previous_view, state.settled_W)
+        if state.settled_vetoed:
+            wrong, state.settled_nearest_m = receded_after_veto(
+                prim, view, state.previous_view, state.settled_W, state.settled_nearest_m)
+        else:
+            wrong = taken_from_act(prim, view, state.previous_view, state.settled_W)
     if wrong and t_s >= state.veto_quiet_until_s:
         if math.isnan(state.wrong_since_s):
             state.wrong_since_s = t_s
@@ -559,8 +569,11 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
         # the act may leave where that is (the move back into the pitcher after a vetoed lift
         # out rises first: powdered drink, recogniser, seed 0, vetoed as "lifted out" again;
         # a bottle stopped where it cannot aim is moved to its aim): for the rest of this
-        # intent, leaving where it settled is not looked for.
-        state.settled_key, state.settled_W = state.intent_key, None
+        # intent, leaving where it settled is not looked for, only being carried farther
+        # from it than it has come back (world_view.receded_after_veto).
+        if state.settled_key != state.intent_key:
+            state.settled_key, state.settled_W = state.intent_key, None
+        state.settled_vetoed, state.settled_nearest_m = True, math.nan
         if prim is not None:
             # The intent is looked at again: the eyes go back to its target.
             state.go_s = math.nan

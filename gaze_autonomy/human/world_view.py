@@ -670,6 +670,34 @@ def taken_from_act(prim: Primitive | None, view: WorldView, previous: WorldView 
     return ""
 
 
+# After a veto of what took the held object from where it settled for the act, carried this
+# much farther from that point (horizontally) than the nearest it has been since (m): the way
+# back rises first and comes nearer; another set-down goes away.
+RECEDE_AFTER_VETO_M = 0.03
+
+
+def receded_after_veto(prim: Primitive | None, view: WorldView, previous: WorldView | None,
+                       settled_W: np.ndarray | None, nearest_m: float) -> tuple[str, float]:
+    """After a veto of :func:`taken_from_act`: what the robot is visibly doing instead of
+    bringing the held object back to where it settled for the act (``settled_W``): carrying
+    it ``RECEDE_AFTER_VETO_M`` farther from that point, horizontally, than the nearest it has
+    been since the veto (``nearest_m``, NaN at first), while it moves. Returns the reason
+    ("" if none) and the nearest distance now. The way back may rise first (the move back
+    into the pitcher, powdered drink, recogniser, seed 0: vetoed as "lifted out" again when
+    the leaving was still looked for); a second set-down instead of the drop (powdered drink,
+    recogniser, seed 1) was seen only at the table, 14 s after it began."""
+    if (settled_W is None or previous is None or prim is None or prim.verb != "manipulate"
+            or view.held_name != prim.held or prim.target not in view.names):
+        return "", nearest_m
+    point = _settle_point_W(view, prim)
+    d = float(np.hypot(*(point[:2] - settled_W[:2])))
+    nearest = d if nearest_m != nearest_m else min(nearest_m, d)
+    moving = _speed(view, previous, view.index(prim.held)) > MOVING_SPEED_M_S
+    if moving and d > nearest + RECEDE_AFTER_VETO_M:
+        return f"{prim.held} carried farther from {prim.target} again", nearest
+    return "", nearest
+
+
 # Carried this much farther from the intended target than it has been during the intent (m),
 # and outside both footprints and BESIDE_M: a person sees the object taken elsewhere.
 RECEDE_M = 0.05
