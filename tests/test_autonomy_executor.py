@@ -275,15 +275,9 @@ def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_hol
     assert "veto" in record.detail
 
 
-@pytest.mark.parametrize("move_first, confirm", [(True, False), (False, False), (True, True)])
-def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_first, confirm):
-    """The spoon in the gripper, not yet in the mug, and "manipulate the mug" fires (the eyes
-    on the mug, the spoon in hand: the recogniser calls the act while the move is still to
-    come). With ``move_before_manipulate`` the executor plans, shows and records the move to
-    the mug, and the manipulation stays unspent to fire once the spoon is there; without it the
-    manipulation is refused, no motion. In confirm mode the operator is shown the move."""
-    from dataclasses import replace
-
+def _holding_spoon(parts, config, target, subverb=""):
+    """An executor whose arm holds the spoon where its reach grasps it (a dry run), the
+    intent "manipulate ``target``" at probability 1, the subverb hint ``subverb``."""
     from gaze_autonomy.autonomy.primitives import PrimitiveRequest
 
     handles, _, planner = parts
@@ -295,16 +289,30 @@ def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_firs
         station_handles.plant.GetMyMutableContextFromRoot(station_context),
         station_handles.arm_instance, q_grasp)
     poses = station.GetOutputPort("body_poses").Eval(station_context)
-    config = replace(CONFIG, move_before_manipulate=move_first, confirm_required=confirm)
     executor = PrimitiveExecutor(planner, handles, config)
     context = executor.CreateDefaultContext()
-    set_intent(executor, context, "manipulate", "mug", 1.0)
+    set_intent(executor, context, "manipulate", target, 1.0)
+    executor.GetInputPort("subverb").FixValue(context, AbstractValue.Make(subverb))
     executor.GetInputPort("gaze_point").FixValue(context, np.full(3, np.nan))
     executor.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
     executor.GetInputPort("arm_state").FixValue(context, np.concatenate([q_grasp, np.zeros(7)]))
     executor.GetInputPort("gripper_state").FixValue(context, [0.0, 0.0])
     executor.GetInputPort("grasp_state").FixValue(context, [float(handles.object_index("spoon"))])
     executor.GetInputPort("buttons").FixValue(context, np.zeros(3))
+    return executor, context
+
+
+@pytest.mark.parametrize("move_first, confirm", [(True, False), (False, False), (True, True)])
+def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_first, confirm):
+    """The spoon in the gripper, not yet in the mug, and "manipulate the mug" fires (the eyes
+    on the mug, the spoon in hand: the recogniser calls the act while the move is still to
+    come). With ``move_before_manipulate`` the executor plans, shows and records the move to
+    the mug, and the manipulation stays unspent to fire once the spoon is there; without it the
+    manipulation is refused, no motion. In confirm mode the operator is shown the move."""
+    from dataclasses import replace
+
+    config = replace(CONFIG, move_before_manipulate=move_first, confirm_required=confirm)
+    executor, context = _holding_spoon(parts, config, "mug")
     held_still = arm(executor, context).copy()
     simulator = Simulator(executor, context)
     t = 0.0
@@ -364,28 +372,9 @@ def test_a_manipulation_with_none_left_counts_for_the_one_left(parts):
 def test_a_manipulation_with_none_left_moves_to_the_one_left_first(parts):
     """Holding the spoon, with only the mug's stir left, "manipulate pitcher" fires: the
     executor plans the move to the mug (the manipulation left, moved to first)."""
-    from gaze_autonomy.autonomy.primitives import PrimitiveRequest
 
-    handles, _, planner = parts
-    reach = planner.plan(planner.world.initial_snapshot(), PrimitiveRequest("reach", "spoon"))
-    q_grasp = reach.stages[1].trajectory.final.q
-    station, station_handles = build_station(load_scenario("powdered_drink"))
-    station_context = station.CreateDefaultContext()
-    station_handles.plant.SetPositions(
-        station_handles.plant.GetMyMutableContextFromRoot(station_context),
-        station_handles.arm_instance, q_grasp)
-    poses = station.GetOutputPort("body_poses").Eval(station_context)
-    executor = PrimitiveExecutor(planner, handles, CONFIG)
-    context = executor.CreateDefaultContext()
-    set_intent(executor, context, "manipulate", "pitcher", 1.0)
-    executor.GetInputPort("subverb").FixValue(
-        context, AbstractValue.Make("mug=stir;pitcher=none;pitcher_lid=none"))
-    executor.GetInputPort("gaze_point").FixValue(context, np.full(3, np.nan))
-    executor.GetInputPort("body_poses").FixValue(context, AbstractValue.Make(poses))
-    executor.GetInputPort("arm_state").FixValue(context, np.concatenate([q_grasp, np.zeros(7)]))
-    executor.GetInputPort("gripper_state").FixValue(context, [0.0, 0.0])
-    executor.GetInputPort("grasp_state").FixValue(context, [float(handles.object_index("spoon"))])
-    executor.GetInputPort("buttons").FixValue(context, np.zeros(3))
+    executor, context = _holding_spoon(parts, CONFIG, "pitcher",
+                                       "mug=stir;pitcher=none;pitcher_lid=none")
     simulator = Simulator(executor, context)
     t = 0.0
     while mode(executor, context) != Mode.EXECUTING:

@@ -1069,29 +1069,24 @@ def test_after_a_veto_the_way_back_to_the_act_is_not_vetoed_as_leaving():
     path += [path[-1]] * 60  # stopped by the veto, above the rim
     path += list(path[-1] + np.linspace(0, 0.25, 150)[:, None] * [0, 0, 1.0])  # the way back
     vetoes_at = []
-    for k, bowl in enumerate(path):
-        p_spoon = bowl - tool_point("spoon")
-        view = WorldView(k * DT, names, np.vstack([p_pitcher, p_lid, p_mug, p_spoon]), q,
-                         p_spoon + [0, 0, 0.1], q[0], held=3)
-        before = state.vetoes
-        _update_buttons(setup, state, stir, view, k * DT, None, rng, np.array([0, 0, 1.6]))
-        if state.vetoes > before:
-            vetoes_at.append(k)
-        state.previous_view = view
+
+    def watch(bowls, start=0):
+        for k, bowl in enumerate(bowls, start=start):
+            p_spoon = bowl - tool_point("spoon")
+            view = WorldView(k * DT, names, np.vstack([p_pitcher, p_lid, p_mug, p_spoon]), q,
+                             p_spoon + [0, 0, 0.1], q[0], held=3)
+            before = state.vetoes
+            _update_buttons(setup, state, stir, view, k * DT, None, rng, np.array([0, 0, 1.6]))
+            if state.vetoes > before:
+                vetoes_at.append(k)
+            state.previous_view = view
+
+    watch(path)
     assert len(vetoes_at) == 1 and vetoes_at[0] < 30 + 48 + 60
     assert "lifted out of pitcher" in state.veto_reason
     # Then carried off sideways instead (another set-down, powdered drink, recogniser,
     # seed 1: seen only at the table before): wrong once 3 cm farther than it came back.
-    away = list(path[-1] + np.linspace(0, 0.2, 120)[:, None] * [1.0, 0, 0])
-    for k, bowl in enumerate(away, start=len(path)):
-        p_spoon = bowl - tool_point("spoon")
-        view = WorldView(k * DT, names, np.vstack([p_pitcher, p_lid, p_mug, p_spoon]), q,
-                         p_spoon + [0, 0, 0.1], q[0], held=3)
-        before = state.vetoes
-        _update_buttons(setup, state, stir, view, k * DT, None, rng, np.array([0, 0, 1.6]))
-        if state.vetoes > before:
-            vetoes_at.append(k)
-        state.previous_view = view
+    watch(list(path[-1] + np.linspace(0, 0.2, 120)[:, None] * [1.0, 0, 0]), start=len(path))
     assert len(vetoes_at) == 2 and "carried farther from pitcher again" in state.veto_reason
     moved = (vetoes_at[1] - len(path)) * 0.2 / 119
     assert 0.03 < moved < 0.12  # 3 cm, the evidence and the reaction time at 0.1 m/s
