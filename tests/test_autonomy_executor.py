@@ -382,3 +382,42 @@ def test_a_manipulation_with_none_left_moves_to_the_one_left_first(parts):
         simulator.AdvanceTo(t)
         assert t < 1.0, executor.state(context).records
     assert executor.state(context).modes.active == ("move", "mug")
+
+
+def test_a_move_to_where_the_held_object_is_for_its_next_act_counts_for_the_act(
+        parts, monkeypatch):
+    """make demo at 1955e85: the stir done, the spoon in the pitcher, the scoop next, and the
+    recogniser's "move pitcher" fired: planned as a move, it lifted the spoon out first and
+    the person vetoed it. With ``manipulate_when_there`` the probability of a move to where
+    the held object already is for its next act (``done_in_place_now``, on the loop's
+    state) counts for the act; where it is not there, or with the option off, it stays."""
+    import json
+    from dataclasses import replace
+    from pathlib import Path
+
+    from gaze_autonomy.autonomy.primitives import PrimitiveRequest
+    from gaze_autonomy.autonomy.world import WorldSnapshot
+
+    _, _, planner = parts
+    d = json.loads((Path(__file__).parent / "data" /
+                    "powdered_drink_spoon_in_pitcher_after_stir.json").read_text())
+    state = WorldSnapshot(q=np.array(d["q"]), held=d["held"], X_GO=np.array(d["X_GO"]),
+                          gripper_width_m=d["gripper_width_m"], v=np.array(d["v"]),
+                          object_poses_W={k: np.array(v) for k, v in d["object_poses_W"].items()})
+    scoop = PrimitiveRequest("manipulate", "pitcher", "mug=drop;pitcher=scoop")
+    assert planner.done_in_place_now(state, scoop) and not planner.move_comes_first(state, scoop)
+    drop = PrimitiveRequest("manipulate", "mug", "mug=drop;pitcher=scoop")
+    # The drop with the spoon empty is refused as it is: neither way.
+    assert not planner.done_in_place_now(state, drop) and not planner.move_comes_first(state, drop)
+    stir_mug = PrimitiveRequest("manipulate", "mug", "mug=stir;pitcher=none")
+    assert planner.move_comes_first(state, stir_mug)  # the mug's stir: the move there first
+    # The executor's conversion, the planner's judgement scripted.
+    p = {("move", "pitcher"): 0.8, ("reach", "mug"): 0.1}
+    for there, config, expected in ((True, CONFIG, {("manipulate", "pitcher"): 0.8}),
+                                    (False, CONFIG, {("move", "pitcher"): 0.8}),
+                                    (True, replace(CONFIG, manipulate_when_there=False),
+                                     {("move", "pitcher"): 0.8})):
+        executor, context = _holding_spoon(parts, config, "pitcher")
+        monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a, t=there: t)
+        out = executor._moves_first(context, executor.state(context), 0.0, p, "spoon")
+        assert {k: v for k, v in out.items() if v > 0.5} == expected

@@ -64,6 +64,9 @@ class ExecutorConfig:
     # (its subverb hint 'none', or a target the hint does not name) counts for the held
     # object's one manipulation left, where exactly one target has one.
     manipulation_left: bool = True
+    # The probability of a move to where the held object already is for its next act there
+    # (a spoon in the pitcher, its scoop next) counts for the act.
+    manipulate_when_there: bool = True
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
     # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).

@@ -321,24 +321,34 @@ class PrimitiveExecutor(LeafSystem):
         motion, only the eyes on the target and the spoon in the hand, which in the corpus is
         the act on the target; the move is then what dwells, fires, is shown for a confirm and
         is recorded, and the manipulation, never spent, fires once the object is there.
-        Judged only for manipulations near the threshold (each judgement poses the scene)."""
-        if not self._config.move_before_manipulate or not held:
+        With ``manipulate_when_there``, the other way: the probability of a move to where
+        the held object already is for its next act there (``done_in_place_now``) counts for
+        the act (the recogniser's "move pitcher" with the spoon in it, its stir done and its
+        scoop next: the move lifted the spoon out and was vetoed; make demo). Judged only for
+        pairs near the threshold (each judgement poses the scene)."""
+        first, there = self._config.move_before_manipulate, self._config.manipulate_when_there
+        if not (first or there) or not held:
             return probabilities
         low = self._config.threshold - self._config.hysteresis
         asked = [k for k, p in probabilities.items()
-                 if k[0] == "manipulate" and math.isfinite(p) and p >= low]
+                 if ((first and k[0] == "manipulate") or (there and k[0] == "move"))
+                 and math.isfinite(p) and p >= low]
         if not asked:
             return probabilities
         snapshot = self._snapshot(context, state, t)
         subverb = self._subverb.Eval(context)
         out = dict(probabilities)
         for key in asked:
-            if self._planner.move_comes_first(snapshot,
-                                              PrimitiveRequest(key[0], key[1], subverb)):
-                move = ("move", key[1])
-                p_move = out.get(move, 0.0)
-                out[move] = (p_move if math.isfinite(p_move) else 0.0) + out[key]
-                out[key] = 0.0
+            act = PrimitiveRequest("manipulate", key[1], subverb)
+            if key[0] == "manipulate" and self._planner.move_comes_first(snapshot, act):
+                to = ("move", key[1])
+            elif key[0] == "move" and self._planner.done_in_place_now(snapshot, act):
+                to = ("manipulate", key[1])
+            else:
+                continue
+            p_to = out.get(to, 0.0)
+            out[to] = (p_to if math.isfinite(p_to) else 0.0) + out[key]
+            out[key] = 0.0
         return out
 
     def _disallowed(self, probabilities: dict, held: str) -> frozenset:

@@ -1182,23 +1182,33 @@ class PrimitivePlanner:
         object is not there (``_check_at_target``). False for anything else, and where the
         manipulation would be refused for another reason (no subverb left, an empty spoon):
         those are refused as they are."""
+        return self._at_target(snapshot, request) is False
+
+    def done_in_place_now(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> bool:
+        """Whether ``request``, a manipulation done where a move leaves the held object (as in
+        ``move_comes_first``), can be done now: its subverb chosen and the object there."""
+        return self._at_target(snapshot, request) is True
+
+    def _at_target(self, snapshot, request):
+        """For a manipulation done where a move leaves the held object: whether the object is
+        there (True / False); None where that does not apply or it would be refused anyway."""
         held, target = snapshot.held, request.target
         if (request.verb != "manipulate" or not held or target not in snapshot.object_poses_W
                 or self.affordances.move_goal(held, target) is None
                 or not np.all(np.isfinite(snapshot.q))):
-            return False
+            return None
         rules = self.affordances.subverbs(held, target)
         try:
             subverb = self._choose_subverb(snapshot, request, rules) if rules else ""
         except _Refuse:
-            return False
+            return None
         if not subverb:
-            return False
+            return None
         try:
             self._check_at_target(self.world.posed(snapshot), snapshot, held, target, subverb)
         except _Refuse:
-            return True
-        return False
+            return False
+        return True
 
     def _check_at_target(self, scene, snapshot, held, target, subverb):
         """A manipulation works where the move left the held object: a spoon's bowl in the

@@ -70,6 +70,12 @@ move_before_manipulate: true
 # (cleaning sponge, recogniser, nudge, seed 0, e33a0f7; 14 of 16). A hint that is not per
 # target (a script's) leaves the pairs as they are.
 manipulation_left: true
+# The other way from move_before_manipulate: the probability of a move to where the held object
+# already is for its next act there (the spoon in the pitcher after the stir, the scoop next)
+# counts for the act. The recogniser confuses the two (offline, 27 % of manipulate's steps are
+# called move): in make demo at 1955e85 its "move pitcher" right after the stir was planned as
+# a move, which lifts the spoon out first, and the person vetoed it as it cleared the rim.
+manipulate_when_there: true
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
