@@ -188,6 +188,8 @@ SPRAY_DISTANCES_M = (0.25, 0.20, 0.15)
 SPRAY_HOLD_S = 1.0
 # The subverb hint that says the recipe has no manipulation of the pair left (refused).
 NO_SUBVERB_LEFT = "none"
+# The acts done where a move leaves the held object (``_check_at_target``).
+DONE_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
 # A subverb that needs the held object on its seat, and the one that seats it: with the cap
 # off its seat, the screw's hint gives the insert first (an insert a wrong trigger did early,
 # the cap since taken off again, is needed again: the recipe's screw had been refused for ever).
@@ -1202,8 +1204,8 @@ class PrimitivePlanner:
             subverb = self._choose_subverb(snapshot, request, rules) if rules else ""
         except _Refuse:
             return None
-        if not subverb:
-            return None
+        if subverb not in DONE_IN_PLACE:
+            return None  # a lid's or cap's act is judged by its seat (``_choose_subverb``)
         try:
             self._check_at_target(self.world.posed(snapshot), snapshot, held, target, subverb)
         except _Refuse:
