@@ -794,3 +794,36 @@ def test_an_arm_link_starting_nearer_than_its_clearance_may_move_away_but_not_cl
     start = JointState(np.asarray(state.q), np.zeros(7), np.zeros(7))
     with pytest.raises(_Refuse, match="an arm link passes"):
         planner._trajectory(scene, start, [down.q], ignore=resting, label="down")
+
+
+def test_a_spray_bottle_turned_half_a_turn_is_reached_by_its_half_turned_grasp(cap_lifted):
+    """The spray bottle has one catalogue grasp (pinched across its depth from its -y face);
+    turned half a turn (by the arm's moves, or knocked: the closed loop's cleaning sponge,
+    recogniser, seed 0, "pre-grasp misses by 127 mm" until the cap) that grasp faces away from
+    the arm and every reach was refused. Its body is the same turned half a turn, so the planner
+    also has the grasp turned so (``geometry.HALF_TURN_GRASPS``): the turned bottle is reached
+    from its other face; the catalogue's frames (the simulated person's) are unchanged."""
+    from gaze_autonomy.scene.catalogue import object_spec
+
+    planner, _ = cap_lifted
+    assert geo.grasp_frame_names("spray_bottle") == ["grasp", "grasp_half_turn"]
+    assert "grasp_half_turn" not in object_spec("spray_bottle").frames
+    assert geo.grasp_frame_names("mug") == ["grasp", "grasp_rim"]
+    np.testing.assert_allclose(geo.frame_in_object("spray_bottle", "grasp_half_turn"),
+                               geo.X(geo.Rz(np.pi)) @ geo.frame_in_object("spray_bottle", "grasp"))
+    snapshot = planner.world.initial_snapshot()
+    poses = dict(snapshot.object_poses_W)
+    X_B = poses["spray_bottle"]
+    turned = X_B.copy()
+    turned[:3, :3] = geo.Rz(np.pi) @ X_B[:3, :3]
+    poses["spray_bottle_cap"] = turned @ np.linalg.inv(X_B) @ poses["spray_bottle_cap"]
+    poses["spray_bottle"] = turned
+    from gaze_autonomy.autonomy.world import WorldSnapshot
+
+    state = WorldSnapshot(snapshot.q, poses)
+    reach = planner.plan(state, PrimitiveRequest("reach", "spray_bottle"))
+    assert isinstance(reach, Plan), reach.reason
+    scene = planner.world.posed(state)
+    X_WG = scene.X_WG(reach.stages[1].trajectory.final.q)  # the approach's end: the grasp
+    X_want = turned @ geo.frame_in_object("spray_bottle", "grasp_half_turn")
+    assert np.linalg.norm(X_WG[:3, 3] - X_want[:3, 3]) < 0.002

@@ -45,8 +45,23 @@ def translated(X_WA: np.ndarray, d_W) -> np.ndarray:
     return out
 
 
+# Grasps the planner may also take turned half a turn about the object's vertical axis, where
+# its body is the same so turned: the spray bottle's rounded-rectangle body pinched across its
+# depth from the other face. With its one catalogue grasp, a bottle turned by the arm's moves
+# (or knocked) could face that grasp away from the arm, and every reach was refused ("pre-grasp:
+# point 0 misses its tolerance by 127 mm"; cleaning sponge, recogniser, seed 0). The planner's
+# alone: the simulated person's hands keep the catalogue's frames (a frame added there would
+# change the corpus).
+HALF_TURN_GRASPS = {"spray_bottle": ("grasp",)}
+HALF_TURN_SUFFIX = "_half_turn"
+
+
 def frame_in_object(name: str, frame: str) -> np.ndarray:
-    """X_OF of a catalogue frame or region of object ``name``."""
+    """X_OF of a catalogue frame or region of object ``name`` (or of a grasp of
+    ``HALF_TURN_GRASPS`` turned half a turn about the object's z axis: ``<grasp>_half_turn``)."""
+    base = frame.removesuffix(HALF_TURN_SUFFIX)
+    if base != frame and base in HALF_TURN_GRASPS.get(name, ()):
+        return X(Rz(np.pi)) @ frame_in_object(name, base)
     spec = object_spec(name)
     f = spec.frames.get(frame) or spec.regions.get(frame)
     if f is None:
@@ -56,9 +71,11 @@ def frame_in_object(name: str, frame: str) -> np.ndarray:
 
 
 def grasp_frame_names(name: str) -> list[str]:
-    """The object's grasp frames, the primary ``grasp`` first."""
+    """The object's grasp frames, the primary ``grasp`` first (then the others, and the
+    half-turned ones of ``HALF_TURN_GRASPS``)."""
     frames = [f for f in object_spec(name).frames if f.startswith("grasp")]
-    return sorted(frames, key=lambda f: (f != "grasp", f))
+    turned = [f + HALF_TURN_SUFFIX for f in HALF_TURN_GRASPS.get(name, ()) if f in frames]
+    return sorted(frames, key=lambda f: (f != "grasp", f)) + turned
 
 
 def mouth(name: str) -> tuple[float, float]:
