@@ -24,7 +24,7 @@ from gaze_autonomy.autonomy.primitives import (
     PrimitivePlanner,
     PrimitiveRequest,
     held_load,
-    subverb_hint_for,
+    per_target_hint,
 )
 from gaze_autonomy.autonomy.trajectory import JointState, JointTrajectory, plan_stop
 from gaze_autonomy.autonomy.world import WorldSnapshot
@@ -176,6 +176,13 @@ def pair_probabilities_by_name(p, target_names) -> dict:
     return out
 
 
+def _shift(probabilities: dict, key, to) -> None:
+    """Moves ``key``'s probability onto ``to``'s (a non-finite one counted as 0), in place."""
+    p_to = probabilities.get(to, 0.0)
+    probabilities[to] = (p_to if math.isfinite(p_to) else 0.0) + probabilities[key]
+    probabilities[key] = 0.0
+
+
 class PrimitiveExecutor(LeafSystem):
     """Carries out the recognised primitive: plans it, runs it, checks its post-condition.
 
@@ -296,10 +303,8 @@ class PrimitiveExecutor(LeafSystem):
         "manipulate mug" after the pour), and the planner would refuse that pair each time."""
         if not self._config.manipulation_left or not held:
             return probabilities
-        hint = self._subverb.Eval(context)
-        if "=" not in hint:
-            return probabilities
-        left = [name for name, _, subverbs in (e.partition("=") for e in hint.split(";"))
+        hints = per_target_hint(self._subverb.Eval(context))
+        left = [name for name, subverbs in hints.items()
                 if subverbs and subverbs != NO_SUBVERB_LEFT]
         if len(left) != 1:
             return probabilities
@@ -307,10 +312,8 @@ class PrimitiveExecutor(LeafSystem):
         out = dict(probabilities)
         for key, p in probabilities.items():
             if (key[0] == "manipulate" and key != to and math.isfinite(p) and p > 0.0
-                    and subverb_hint_for(hint, key[1]) in ("", NO_SUBVERB_LEFT)):
-                p_to = out.get(to, 0.0)
-                out[to] = (p_to if math.isfinite(p_to) else 0.0) + p
-                out[key] = 0.0
+                    and hints.get(key[1], "") in ("", NO_SUBVERB_LEFT)):
+                _shift(out, key, to)
         return out
 
     def _moves_first(self, context, state: ExecutorState, t: float, probabilities: dict,
@@ -346,9 +349,7 @@ class PrimitiveExecutor(LeafSystem):
                 to = ("manipulate", key[1])
             else:
                 continue
-            p_to = out.get(to, 0.0)
-            out[to] = (p_to if math.isfinite(p_to) else 0.0) + out[key]
-            out[key] = 0.0
+            _shift(out, key, to)
         return out
 
     def _disallowed(self, probabilities: dict, held: str) -> frozenset:

@@ -1698,11 +1698,18 @@ def subverb_hint_for(hint: str, target: str) -> str:
     per-target hint has none ('')."""
     if "=" not in hint:
         return hint
-    for entry in hint.split(";"):
-        name, _, subverbs = entry.partition("=")
-        if name == target:
-            return subverbs
-    return ""
+    return per_target_hint(hint).get(target, "")
+
+
+def per_target_hint(hint: str) -> dict:
+    """A per-target subverb hint ("mug=drop,stir;coffee_can=scoop") as {target: subverbs};
+    {} for a hint that is not per target."""
+    out = {}
+    if "=" in hint:
+        for entry in hint.split(";"):
+            name, _, subverbs = entry.partition("=")
+            out.setdefault(name, subverbs)  # the first entry of a target, as it was read
+    return out
 
 
 def held_load(records, held: str) -> str:
