@@ -641,6 +641,15 @@ def settled_for_act(prim: Primitive | None, view: WorldView,
     return _settle_point_W(view, prim)
 
 
+def _watching_settled(prim, view, previous, settled_W) -> bool:
+    """Whether the held object of an intended manipulation, settled for it at ``settled_W``,
+    is in view with its target (what :func:`taken_from_act` and :func:`receded_after_veto`
+    look at)."""
+    return not (settled_W is None or previous is None or prim is None
+                or prim.verb != "manipulate" or view.held_name != prim.held
+                or prim.target not in view.names)
+
+
 def taken_from_act(prim: Primitive | None, view: WorldView, previous: WorldView | None,
                    settled_W: np.ndarray | None) -> str:
     """What the robot is visibly doing instead of the intended act once the held object has
@@ -650,8 +659,7 @@ def taken_from_act(prim: Primitive | None, view: WorldView, previous: WorldView 
     pivot carried SPRAY_DRIFT_M from where it settled (the set-down beside the sponge stays
     within spraying range); "" where nothing of the kind is seen. Seen as it begins, where
     :func:`carried_off` and the table rule see it only far away or at the table."""
-    if (settled_W is None or previous is None or prim is None or prim.verb != "manipulate"
-            or view.held_name != prim.held or prim.target not in view.names):
+    if not _watching_settled(prim, view, previous, settled_W):
         return ""
     i = view.index(prim.held)
     if _speed(view, previous, i) <= MOVING_SPEED_M_S:
@@ -686,8 +694,7 @@ def receded_after_veto(prim: Primitive | None, view: WorldView, previous: WorldV
     into the pitcher, powdered drink, recogniser, seed 0: vetoed as "lifted out" again when
     the leaving was still looked for); a second set-down instead of the drop (powdered drink,
     recogniser, seed 1) was seen only at the table, 14 s after it began."""
-    if (settled_W is None or previous is None or prim is None or prim.verb != "manipulate"
-            or view.held_name != prim.held or prim.target not in view.names):
+    if not _watching_settled(prim, view, previous, settled_W):
         return "", nearest_m
     point = _settle_point_W(view, prim)
     d = float(np.hypot(*(point[:2] - settled_W[:2])))
