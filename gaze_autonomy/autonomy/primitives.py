@@ -52,6 +52,7 @@ from gaze_autonomy.autonomy.world import PlanningWorld, WorldSnapshot
 from gaze_autonomy.errors import allowed
 from gaze_autonomy.scene.arm import GRIPPER_STROKE_M, JERK_RAMP_TIME_S
 from gaze_autonomy.scene.catalogue import (
+    DONE_IN_PLACE,
     GRIPPER_FINGER_THICKNESS_M,
     GRIPPER_FINGERTIP_BEYOND_PINCH_M,
     GRIPPER_MAX_OPENING_M,
@@ -188,8 +189,6 @@ SPRAY_DISTANCES_M = (0.25, 0.20, 0.15)
 SPRAY_HOLD_S = 1.0
 # The subverb hint that says the recipe has no manipulation of the pair left (refused).
 NO_SUBVERB_LEFT = "none"
-# The acts done where a move leaves the held object (``_check_at_target``).
-DONE_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
 # A subverb that needs the held object on its seat, and the one that seats it: with the cap
 # off its seat, the screw's hint gives the insert first (an insert a wrong trigger did early,
 # the cap since taken off again, is needed again: the recipe's screw had been refused for ever).

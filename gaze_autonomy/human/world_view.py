@@ -39,7 +39,7 @@ from gaze_autonomy.human.activity import Primitive, grasp_frames
 from gaze_autonomy.human.hands import MANIPULATE_DURATION_S, working_point_local
 from gaze_autonomy.human.motion import Pose
 from gaze_autonomy.human.workspace import frame_pose
-from gaze_autonomy.scene.catalogue import SPRAY_PIVOT_HEIGHT_M
+from gaze_autonomy.scene.catalogue import DONE_IN_PLACE, SPRAY_PIVOT_HEIGHT_M
 
 # Speeds (m/s, rad/s) under which a body is at rest / above which it moves.
 REST_SPEED_M_S = 0.02
@@ -596,9 +596,6 @@ def wrong_action(prim: Primitive | None, view: WorldView, previous: WorldView | 
     return ""
 
 
-# The acts worked where the held object rests (a lid's or cap's works on its seat, judged by
-# the seat rules above instead).
-WORKED_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
 # A spray bottle settles for its spray within this of the sponge (m): the arm's move leaves it
 # 15-25 cm off (frame origins; its spray is planned from up to 27 cm); one farther off (the act
 # region reaches SPRAY_RANGE_M) is carried nearer first. At 0.25 a bottle the move left 25 cm
@@ -624,7 +621,7 @@ def settled_for_act(prim: Primitive | None, view: WorldView,
     spray bottle aimed at the sponge from where the move left it), as the point that does
     not move while the act is done (the working point; a spray's tilt pivot); None where it
     is not (another intent, not held, moving, outside the act's region)."""
-    if (prim is None or prim.verb != "manipulate" or prim.subverb not in WORKED_IN_PLACE
+    if (prim is None or prim.verb != "manipulate" or prim.subverb not in DONE_IN_PLACE
             or previous is None or view.held_name != prim.held or prim.target not in view.names
             or not at_rest(view, previous, prim.held) or not _in_act_region(view, prim)):
         return None

@@ -393,6 +393,12 @@ def _coffee_can_lid() -> ObjectSpec:
     )
 
 
+# The manipulations done where a move leaves the held object (a lid's or cap's insert and screw
+# work on its seat instead): the planner checks the held object is there before one
+# (autonomy.primitives), and the operator watches one worked there (human.world_view).
+DONE_IN_PLACE = ("stir", "scoop", "drop", "pour", "spray")
+
+
 # The spray: the arm tilts the upright bottle about the point this far up its axis from its
 # base (m), and the operator, watching that point, sees the bottle kept at its aim or taken
 # away (autonomy.primitives' spray, human.world_view's SPRAY_DRIFT_M).
