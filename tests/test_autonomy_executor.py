@@ -1,5 +1,7 @@
 """The PrimitiveExecutor alone (inputs fixed, its own Simulator): modes, refusals, stop."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
@@ -421,3 +423,32 @@ def test_a_move_to_where_the_held_object_is_for_its_next_act_counts_for_the_act(
         monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a, t=there: t)
         out = executor._moves_first(context, executor.state(context), 0.0, p, "spoon")
         assert {k: v for k, v in out.items() if v > 0.5} == expected
+
+
+@pytest.mark.parametrize("hint, there, config, renewed", [
+    ("mug=stir;pitcher=none", True, CONFIG, True),        # the stir next, the spoon in the mug
+    ("mug=stir;pitcher=none", False, CONFIG, False),      # ... not there: the move comes first
+    ("mug=drop,stir;pitcher=none", True, CONFIG, False),  # the same act again: a scoop first
+    ("mug=none;pitcher=none", True, CONFIG, False),       # nothing left on the mug
+    ("mug=stir;pitcher=none", True, replace(CONFIG, renew_in_place=False), False),
+])
+def test_the_manipulation_just_done_is_renewed_when_the_next_act_there_is_another(
+        parts, monkeypatch, hint, there, config, renewed):
+    """The drop into the mug done, "manipulate mug" high for the stir: the executor renews the
+    spent pair (it may fire again) only when the recipe's next act on the mug is another one
+    and the spoon is where it is done (the planner's judgement, scripted here)."""
+    from gaze_autonomy.autonomy.executor import ExecutorState, PrimitiveRecord
+    from gaze_autonomy.autonomy.modes import ModeState
+
+    stir = ("manipulate", "mug")
+    executor, context = _holding_spoon(parts, config, "mug", hint)
+    monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a: there)
+    drop = PrimitiveRecord("manipulate", "mug", "drop", "spoon", "done", True, "")
+    state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({stir})),
+                          records=(drop,))
+    out = executor._renewed(context, state, 0.0, {stir: 0.9}, "spoon")
+    assert out == (frozenset({stir}) if renewed else frozenset())
+    # Never while the pair is low (it is released anyway), nor while executing.
+    assert not executor._renewed(context, state, 0.0, {stir: 0.2}, "spoon")
+    executing = replace(state, modes=replace(state.modes, mode=Mode.EXECUTING))
+    assert not executor._renewed(context, executing, 0.0, {stir: 0.9}, "spoon")

@@ -340,3 +340,22 @@ def test_a_pair_vetoed_again_is_held_off_twice_as_long_until_a_primitive_is_done
                   state=ModeState(mode=Mode.EXECUTING, active=REACH_SPOON,
                                   veto_counts=((REACH_MUG, 2),)))
     assert done.veto_counts == ()
+
+
+def test_a_renewed_spent_pair_fires_again_while_it_stays_high():
+    """The drop into the mug done, "manipulate mug" stays high for the stir: spent, it never
+    fires again; renewed (the executor's word that the next act is another one, in place),
+    it dwells and fires while it stays high, and only once."""
+    stir = ("manipulate", "mug")
+    executing = ModeState(mode=Mode.EXECUTING, active=stir, spent=frozenset({stir}))
+    (done,) = run([(5.0, {stir: 0.9}, {"execution": "finished"})], CONFIG, executing)
+    assert done.mode == Mode.DONE and stir in done.spent
+    assert Mode.PLANNING not in modes(run(steady(stir, 0.9, 5.01, 7.0), CONFIG, done))
+    states = run(steady(stir, 0.9, 5.01, 7.0, renewed=frozenset({stir})), CONFIG, done)
+    fired = modes(states).index(Mode.PLANNING)
+    assert math.isclose(5.01 + fired * DT, 5.01 + CONFIG.dwell_s + DT, abs_tol=DT / 2)
+    # Planned, it is spent again; the renewal of a pair not spent changes nothing.
+    assert stir in states[fired].spent
+    idle = ModeState()
+    assert run([(0.0, {stir: 0.9}, {"renewed": frozenset({stir})})])[0] == run(
+        [(0.0, {stir: 0.9}, {})])[0] != idle

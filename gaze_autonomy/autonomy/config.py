@@ -67,6 +67,9 @@ class ExecutorConfig:
     # The probability of a move to where the held object already is for its next act there
     # (a spoon in the pitcher, its scoop next) counts for the act.
     manipulate_when_there: bool = True
+    # The manipulation just done, spent, fires again when the recipe's next act on its target
+    # is another one, done where the held object already is (the mug's stir after the drop).
+    renew_in_place: bool = True
     max_tool_speed_m_s: float = 0.22
     # Share of Kinova's planning joint velocities (0.8727 rad/s) the planner may use, and a
     # cap on its joint accelerations (rad/s²; Kinova's set allows 9.5 on joints 5-7).

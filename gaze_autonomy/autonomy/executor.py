@@ -16,7 +16,14 @@ from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.autonomy import postconditions
 from gaze_autonomy.autonomy.config import ExecutorConfig
-from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance, needs_confirm
+from gaze_autonomy.autonomy.modes import (
+    WAITING,
+    Mode,
+    ModeInputs,
+    ModeState,
+    advance,
+    needs_confirm,
+)
 from gaze_autonomy.autonomy.primitives import (
     NO_SUBVERB_LEFT,
     TABLE,
@@ -352,6 +359,34 @@ class PrimitiveExecutor(LeafSystem):
             _shift(out, key, to)
         return out
 
+    def _renewed(self, context, state: ExecutorState, t: float, probabilities: dict,
+                 held: str) -> frozenset:
+        """With ``renew_in_place``: the spent pair of the manipulation last done, when the
+        recipe's next act on its target (the subverb hint's first there) is another one, done
+        where the held object already is (``PrimitivePlanner.done_in_place_now``): the mug's
+        stir after the second drop, the pitcher's scoop after its stir. The recogniser says
+        "manipulate mug" throughout, so the pair never fell below the band and stayed spent.
+        The same act again (a drop, then another drop that needs a scoop first) stays spent.
+        Judged only while the pair is spent, waiting and at or above the threshold."""
+        modes = state.modes
+        if not self._config.renew_in_place or not held or modes.mode not in WAITING:
+            return frozenset()
+        last = next((r for r in reversed(state.records) if r.outcome == "done"), None)
+        if last is None or last.verb != "manipulate" or last.held != held:
+            return frozenset()
+        key = ("manipulate", last.target)
+        if key not in modes.spent or not probabilities.get(key, 0.0) >= self._config.threshold:
+            return frozenset()
+        hint = self._subverb.Eval(context)
+        left = per_target_hint(hint).get(last.target, "")
+        next_act = left.split(",")[0]
+        if next_act in ("", NO_SUBVERB_LEFT, last.subverb):
+            return frozenset()
+        request = PrimitiveRequest("manipulate", last.target, hint)
+        if not self._planner.done_in_place_now(self._snapshot(context, state, t), request):
+            return frozenset()
+        return frozenset({key})
+
     def _disallowed(self, probabilities: dict, held: str) -> frozenset:
         """The pairs the gripper's content and the affordance table rule out now."""
         if not self._config.allowable_only:
@@ -426,6 +461,7 @@ class PrimitiveExecutor(LeafSystem):
             execution=execution, execution_reason=execution_reason, retargetable=retargetable,
             target_moved=moved, disallowed=self._disallowed(probabilities, held),
             waiting=self._waiting(context, modes, held),
+            renewed=self._renewed(context, state, t, probabilities, held),
         ), self._config)
         state = replace(state, modes=new_modes)
 

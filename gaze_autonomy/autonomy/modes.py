@@ -43,6 +43,9 @@ In confirm mode an armed pair is planned on a press of the confirm button that b
 it is armed: a press held from before it armed was for what was shown before it
 (``ModeState.confirm_held``).
 
+A spent pair the executor says is a new act (``ModeInputs.renewed``: the manipulation just done
+when its target's next act is another one, done where the held object is) is spent no more.
+
 An armed pair the executor cannot plan yet (``ModeInputs.waiting``: a set-down before any
 gaze point on the table) stays armed until it can, instead of being refused and spent.
 
@@ -126,6 +129,10 @@ class ModeInputs:
     # Armed pairs that cannot be planned yet and wait (a set-down before the gaze has met the
     # table): they stay armed instead of being refused and spent.
     waiting: frozenset = frozenset()
+    # Spent pairs that are a new act now (the executor's ``renew_in_place``: the manipulation
+    # just done, its target's next act another one done where the held object is): no longer
+    # spent, they may fire while their probability stays high.
+    renewed: frozenset = frozenset()
 
 
 def _clean(probabilities: dict) -> dict:
@@ -291,6 +298,8 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
 
     # IDLE, DONE, ABORTED: wait for a pair to dwell above threshold (from settle_s after the
     # last primitive was done at the earliest).
+    if inputs.renewed & state.spent:
+        state = replace(state, spent=state.spent - inputs.renewed)
     tracked = _track_candidate(state, p, t, config)
     if inputs.stop:
         return replace(tracked, candidate=None)

@@ -76,6 +76,15 @@ manipulation_left: true
 # called move): in make demo at 1955e85 its "move pitcher" right after the stir was planned as
 # a move, which lifts the spoon out first, and the person vetoed it as it cleared the rim.
 manipulate_when_there: true
+# A pair that fired stays spent until its probability falls below threshold - hysteresis, so a
+# steady high probability triggers once. Two acts on one target in a row are one pair: after
+# the second drop into the mug (instant coffee), "manipulate mug" stayed high for the stir and
+# stayed spent, and the stir was never proposed in 50 s (confirm battery, seed 1, 67448bd;
+# 12 of 17). With renew_in_place, the manipulation just done is no longer spent once the
+# recipe's next act on its target is another one, done where the held object already is
+# (the stir with the spoon in the mug, the pitcher's scoop after its stir); the same act again
+# (the second drop, which needs a scoop first) stays spent.
+renew_in_place: true
 # The tool (gripper grasp frame) speed the planner keeps to: 250 mm/s is the bound near a
 # person (ISO/TS 15066 reduced speed, which the safety monitor enforces on the measured
 # motion); the plan keeps 30 mm/s below it for the arm's tracking overshoot.
