@@ -213,6 +213,22 @@ def test_the_system_fires_a_reach_after_the_dwell_holds_it_then_lets_go():
     assert pair(trigger, sim) == []  # held for hold_s only
 
 
+def test_a_fired_pair_awaiting_the_operators_confirm_is_held_until_answered():
+    """In confirm mode the executor shows the armed pair and waits: the trigger holds it past
+    hold_s while the executor awaits the confirm, and lets go once it no longer does (the
+    press came, or the veto)."""
+    trigger, sim = make_trigger(column=3)
+    context = sim.get_mutable_context()
+    trigger.GetInputPort("awaiting_confirm").FixValue(context, [0.0])
+    sim.AdvanceTo(1.01)
+    trigger.GetInputPort("gaze_object_index").FixValue(context, [-1.0])  # the eyes move on
+    trigger.GetInputPort("awaiting_confirm").FixValue(context, [1.0])
+    sim.AdvanceTo(2.5)
+    assert pair(trigger, sim) == [("reach", "spoon")]
+    trigger.GetInputPort("awaiting_confirm").FixValue(context, [0.0])
+    assert pair(trigger, sim) == []
+
+
 def test_a_fired_reach_is_withdrawn_once_its_object_is_held():
     trigger, sim = make_trigger(column=3)
     sim.AdvanceTo(1.01)

@@ -280,6 +280,10 @@ def _add_executor(builder, parts: LoopParts, config, safety_config) -> None:
         builder.Connect(executor.GetOutputPort("awaiting_confirm"),
                         proposal.GetInputPort("awaiting_confirm"))
         builder.Connect(proposal.GetOutputPort("proposal"), op.GetInputPort("proposal"))
+        # A trigger that holds its pair while it is shown (the dwell trigger's fired pair).
+        if ports.system is not None and ports.system.HasInputPort("awaiting_confirm"):
+            builder.Connect(executor.GetOutputPort("awaiting_confirm"),
+                            ports.system.GetInputPort("awaiting_confirm"))
     # A trigger that reads the executor's records (the dwell trigger: is the held object at
     # the target already?) gets them here: the executor is added after the trigger.
     system = ports.system

@@ -219,6 +219,9 @@ class DwellTrigger(LeafSystem):
         grasp_state (1): the station's ``grasp.state``: the held object's index, or -1.
         body_poses (abstract): the station plant's body poses (for a lid on its seat).
         records (abstract tuple of PrimitiveRecord): the executor's ``records``.
+        awaiting_confirm (1, optional): the executor's; while > 0.5 the fired pair is held
+            past ``hold_s`` (shown to the operator, it waits for their confirm or veto: held
+            0.5 s, it was gone before a confirm could come, and nothing fired in confirm mode).
 
     Output ports (the executor's inputs of the same names):
         pair_probabilities (16): 1.0 on the fired (verb, slot) while it is held, else 0;
@@ -252,6 +255,7 @@ class DwellTrigger(LeafSystem):
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate())
         self._records = self.DeclareAbstractInputPort("records", AbstractValue.Make(()))
+        self._awaiting = self.DeclareVectorInputPort("awaiting_confirm", 1)
         self._state = self.DeclareDiscreteState(DwellState().as_vector())
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, offset_s, self._sample)
         self.DeclareVectorOutputPort("pair_probabilities", len(VERBS) * TARGET_SLOTS,
@@ -306,7 +310,10 @@ class DwellTrigger(LeafSystem):
     def _fired(self, context) -> tuple[int, int] | None:
         """The held (verb index, column), if it is still held and still allowable."""
         state = DwellState.from_vector(context.get_discrete_state(self._state).value())
-        if state.fired_column < 0 or context.get_time() >= state.fired_until_s:
+        awaiting = (self._awaiting.HasValue(context)
+                    and self._awaiting.Eval(context)[0] > 0.5)
+        if state.fired_column < 0 or (context.get_time() >= state.fired_until_s
+                                      and not awaiting):
             return None
         verb = self._decider(context)(state.fired_column)
         if verb is None or VERBS.index(verb) != state.fired_verb:
