@@ -27,6 +27,24 @@ def models_dir() -> Path:
     )
 
 
+def source_root() -> Path:
+    """The folder above the package: the source checkout's root (``models/``, ``docs/``), or
+    site-packages for an installed wheel."""
+    return Path(__file__).resolve().parents[1]
+
+
+def portable_path(path) -> str:
+    """``path`` as a record keeps it: relative to :func:`source_root` when inside it
+    (``models/recogniser_loop``, ``docs/studies/loop_trigger/executor_confirm.yaml``), so a record
+    made in one checkout (a worktree since removed) still names the same file in another; else
+    absolute."""
+    resolved = Path(path).resolve()
+    try:
+        return resolved.relative_to(source_root()).as_posix()
+    except ValueError:
+        return str(resolved)
+
+
 def resolve_uri(uri: str, base_dir: Path | None = None) -> Path:
     """The file a ``package://gaze_autonomy/...`` URI, absolute path or relative path names.
 

@@ -3,6 +3,7 @@ bound, the figures and their Wilson intervals, the targets, the files, resume.""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,7 +79,10 @@ def test_figures_count_wrong_triggers_among_the_meant_ones_and_idle_ones_per_min
         run(trigger="intent"),
         run(events=[trig(1.0, latency=400.0), trig(2.0, latency=600.0),
                     trig(3.0, correct=False, latency=50.0), trig(4.0, correct=False, idle=True),
-                    LoopEvent(5.0, "veto"), LoopEvent(6.0, "safety_violation", detail="head"),
+                    LoopEvent(5.0, "veto"), LoopEvent(5.2, "idle_start"),
+                    LoopEvent(5.5, "veto", during_idle=True), LoopEvent(5.6, "veto"),
+                    LoopEvent(5.8, "idle_end"),
+                    LoopEvent(6.0, "safety_violation", detail="head"),
                     LoopEvent(7.0, "ik_failure"), LoopEvent(8.0, "retarget")],
             idle_s=120.0, done=18, time_s=150.0),
     ]
@@ -88,8 +92,11 @@ def test_figures_count_wrong_triggers_among_the_meant_ones_and_idle_ones_per_min
     assert f["wrong_triggers_ci"] == pytest.approx(wilson_interval(1, 3))
     assert f["false_triggers_idle"] == 1 and f["idle_min"] == pytest.approx(2.0)
     assert f["false_triggers_per_min_idle"] == pytest.approx(0.5)
+    # The operator's vetoes during idle gaze, per idle minute (what idle costs with a confirm).
+    # (read from the idle period's events too: a run recorded before vetoes said so).
+    assert f["idle_vetoes"] == 2 and f["vetoes_per_min_idle"] == pytest.approx(1.0)
     assert f["trigger_latency_ms_median"] == pytest.approx(500.0)  # correct ones only
-    assert (f["vetoes"], f["safety_violations"], f["ik_failures"], f["retargets"]) == (1, 1, 1, 1)
+    assert (f["vetoes"], f["safety_violations"], f["ik_failures"], f["retargets"]) == (3, 1, 1, 1)
     assert f["primitive_completion"] == pytest.approx(18 / 21)
     assert f["realtime_factor"] == pytest.approx(0.25)
     # The run has a safety violation event but says completed: the battery trusts
@@ -320,7 +327,7 @@ def test_an_executor_config_is_part_of_a_finished_run(tmp_path):
               progress=False, executor_config=confirm)
     assert first.configs == [confirm, confirm]
     run = json.loads((out / "runs" / "powdered_drink__seed0__recogniser__none.json").read_text())
-    assert run["battery"]["executor_config"] == str(confirm.resolve())
+    assert run["battery"]["executor_config"] == str(confirm.resolve())  # outside the checkout
     assert "--executor-config" in json.loads((out / "loop.json").read_text())["command"]
     same = ConfigLoop()
     loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=same,
@@ -335,3 +342,46 @@ def test_an_executor_config_is_part_of_a_finished_run(tmp_path):
     with pytest.raises(ConfigError, match="threshold"):
         loop_eval(tmp_path / "z", runner=FakeLoop(), executor_config=bad)
     assert not (tmp_path / "z").exists()
+
+
+def test_a_battery_records_the_checkout_s_files_by_paths_relative_to_it(tmp_path):
+    """The shipped executor config and the loop's model are recorded relative to the checkout
+    (a battery run in a worktree since removed is read again from any clone); a finished
+    run that recorded them absolute in this checkout still counts."""
+    from gaze_autonomy.autonomy.config import DEFAULT_EXECUTOR_CONFIG
+    from gaze_autonomy.packages import portable_path, source_root
+    from gaze_autonomy.recognition.predict import default_loop_model_dir
+
+    assert portable_path(DEFAULT_EXECUTOR_CONFIG) == (
+        "gaze_autonomy/autonomy/config/executor.yaml")
+    model = portable_path(default_loop_model_dir())  # models/recogniser_loop in a checkout
+    assert not Path(model).is_absolute() and (source_root() / model).resolve() == (
+        default_loop_model_dir().resolve())
+    assert portable_path(tmp_path) == str(tmp_path.resolve())  # outside: absolute
+
+    class ModelLoop(FakeLoop):
+        def __call__(self, job, max_time_s, executor_config=None):
+            r, samples = super().__call__(job, max_time_s)
+            if job.trigger == "recogniser":
+                r.model = portable_path(default_loop_model_dir())
+            return r, samples
+
+    out = tmp_path / "battery"
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=ModelLoop(),
+              progress=False, executor_config=DEFAULT_EXECUTOR_CONFIG)
+    path = out / "runs" / "powdered_drink__seed0__recogniser__none.json"
+    run = json.loads(path.read_text())
+    assert run["battery"]["executor_config"] == "gaze_autonomy/autonomy/config/executor.yaml"
+    assert run["model"] == model
+    again = ModelLoop()
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=again,
+              progress=False, executor_config=DEFAULT_EXECUTOR_CONFIG)
+    assert again.calls == []
+    # An older run's absolute paths in this checkout: the same files.
+    run["battery"]["executor_config"] = str(source_root() / run["battery"]["executor_config"])
+    run["model"] = str(default_loop_model_dir().resolve())
+    path.write_text(json.dumps(run))
+    older = ModelLoop()
+    loop_eval(out, scenarios="powdered_drink", triggers="recogniser", runner=older,
+              progress=False, executor_config=DEFAULT_EXECUTOR_CONFIG)
+    assert older.calls == []

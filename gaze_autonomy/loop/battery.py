@@ -28,6 +28,9 @@ Figures (:func:`figures`), for any set of runs:
   scheduled idle (score interval for a Poisson count, Wilson's construction), over the clean
   runs and the ``idle`` condition's (an idle period of 10–30 s before every primitive,
   IDLE_RUN_S of it; those runs measure the Midas touch, not completion, and are not judged);
+  ``vetoes_per_min_idle`` (``idle_vetoes``): the operator's vetoes during idle gaze, per
+  minute of it, over the same runs: with the confirm, every pair proposed while idle is
+  refused and none moves the arm, so this, not the false triggers, is what idle gaze costs;
 - ``wrong_triggers``: wrong (verb or object) triggers outside idle, as a fraction of the
   triggers outside idle (the executions the operator meant something for); a trigger whose
   plan the executor refused (a pair not allowable with what is held, no IK) moved nothing and
@@ -57,6 +60,7 @@ from pathlib import Path
 from gaze_autonomy.errors import EvaluationError, UsageError, allowed
 from gaze_autonomy.io_atomic import check_output_dir, write_bytes_atomic, write_text_atomic
 from gaze_autonomy.loop.records import FAULTS, TRIGGERS, LoopRun
+from gaze_autonomy.packages import portable_path
 
 CLEAN = "none"
 TIME_BOUND_FACTOR = 3.0
@@ -208,7 +212,18 @@ def _model_of(model_dir: Path | None) -> Path:
 
 
 def _config_key(executor_config: Path | None) -> str | None:
-    return str(Path(executor_config).resolve()) if executor_config is not None else None
+    """The executor config a run records: its ``packages.portable_path`` (relative to the
+    checkout, so a battery made in a worktree is read again from any clone)."""
+    return portable_path(executor_config) if executor_config is not None else None
+
+
+def _recorded(path: str | None) -> str | None:
+    """A path as a run recorded it, made comparable: a relative one is already
+    ``portable_path``'s (relative to the checkout); an absolute one is made so where it can be
+    (older runs recorded absolute paths)."""
+    if not path:
+        return path
+    return path if not Path(path).is_absolute() else portable_path(path)
 
 
 def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None,
@@ -230,10 +245,10 @@ def load_finished_run(out_dir: Path, job: Job, max_time_s: float | None,
         return None
     if d.get("battery", {}).get("max_time_s") != max_time_s:
         return None
-    if d.get("battery", {}).get("executor_config") != _config_key(executor_config):
+    if _recorded(d.get("battery", {}).get("executor_config")) != _config_key(executor_config):
         return None
-    if job.trigger == "recogniser" and run.model and Path(run.model).resolve() != _model_of(
-            model_dir):
+    if job.trigger == "recogniser" and run.model and _recorded(run.model) != portable_path(
+            _model_of(model_dir)):
         return None
     return run
 
@@ -420,6 +435,7 @@ def figures(entries: Sequence[dict]) -> dict:
     meant = [ev for ev in triggers if not ev["during_idle"]]
     wrong = [ev for ev in meant if ev["correct"] is False]
     idle_triggers = len(triggers) - len(meant)
+    idle_vetoes = sum(_idle_vetoes(e["events"]) for e in entries)
     idle_min = sum(e["idle_s"] for e in entries) / 60.0
     done = sum(e["primitives_done"] for e in entries)
     total = sum(e["n_primitives"] for e in entries)
@@ -438,6 +454,8 @@ def figures(entries: Sequence[dict]) -> dict:
         "idle_min": idle_min,
         "false_triggers_per_min_idle": idle_triggers / idle_min if idle_min > 0 else None,
         "false_triggers_per_min_idle_ci": poisson_score_interval(idle_triggers, idle_min),
+        "idle_vetoes": idle_vetoes,
+        "vetoes_per_min_idle": idle_vetoes / idle_min if idle_min > 0 else None,
         "executions": len(meant),
         "refused_triggers": len(fired) - len(triggers),
         "wrong_trigger_count": len(wrong),
@@ -456,6 +474,19 @@ def figures(entries: Sequence[dict]) -> dict:
         "primitive_completion_ci": wilson_interval(done, total),
         "realtime_factor": sim / wall if wall > 0 else None,
     }
+
+
+def _idle_vetoes(events) -> int:
+    """The vetoes among a run's ``events`` that came while the operator was idle (between its
+    ``idle_start`` and ``idle_end`` events; runs recorded before vetoes carried
+    ``during_idle`` are read the same way)."""
+    idle, n = False, 0
+    for ev in events:
+        if ev["kind"] in ("idle_start", "idle_end"):
+            idle = ev["kind"] == "idle_start"
+        elif ev["kind"] == "veto" and (idle or ev["during_idle"]):
+            n += 1
+    return n
 
 
 def summarize(runs: Sequence[LoopRun]) -> dict:
@@ -492,7 +523,8 @@ def summarize(runs: Sequence[LoopRun]) -> dict:
 
 def _idle_figures(f: dict) -> dict:
     return {k: f[k] for k in ("false_triggers_idle", "idle_min", "false_triggers_per_min_idle",
-                              "false_triggers_per_min_idle_ci")}
+                              "false_triggers_per_min_idle_ci", "idle_vetoes",
+                              "vetoes_per_min_idle")}
 
 
 def judge_targets(summary: dict) -> list[dict]:

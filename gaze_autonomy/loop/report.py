@@ -59,9 +59,10 @@ def _rate(f: dict, key: str) -> str:
 def figures_table(rows: dict) -> list[str]:
     """A Markdown table of figure blocks {label: figures}."""
     lines = ["| | runs | success [95 % CI] | completed | primitives done [CI] | time s (median) | "
-             "time / intent | false triggers / idle min [CI] | wrong triggers [CI] | "
-             "latency ms | vetoes | retargets | IK failures | safety violations | sim / wall |",
-             "|---" * 15 + "|"]
+             "time / intent | false triggers / idle min [CI] | vetoes / idle min | "
+             "wrong triggers [CI] | latency ms | vetoes | retargets | IK failures | "
+             "safety violations | sim / wall |",
+             "|---" * 16 + "|"]
     for label, f in rows.items():
         false_ci = f.get("false_triggers_per_min_idle_ci")
         false = _num(f.get("false_triggers_per_min_idle"), 2) + (
@@ -72,6 +73,7 @@ def figures_table(rows: dict) -> list[str]:
             f"{_num(f.get('completion_time_s_median'))} | "
             f"{_num(f.get('completion_time_ratio_median'), 2)} | {false} "
             f"({f['false_triggers_idle']} in {f['idle_min']:.1f} min) | "
+            f"{_num(f.get('vetoes_per_min_idle'), 2)} ({f.get('idle_vetoes', 0)}) | "
             f"{_rate(f, 'wrong_triggers')} ({f['wrong_trigger_count']}/{f['executions']}) | "
             f"{_num(f.get('trigger_latency_ms_median'), 0)} | {f['vetoes']} | {f['retargets']} | "
             f"{f['ik_failures']} | {f['safety_violations']} | "

@@ -43,6 +43,7 @@ from gaze_autonomy.autonomy.modes import Mode
 from gaze_autonomy.loop.diagram import build_loop_diagram
 from gaze_autonomy.loop.records import LoopEvent, LoopRun
 from gaze_autonomy.loop.signals import TABLE
+from gaze_autonomy.packages import portable_path
 from gaze_autonomy.recording.types import VERBS
 from gaze_autonomy.scene.station import make_simulator
 
@@ -201,7 +202,7 @@ class EventLog:
             self._vetoes = state.vetoes
             self.events.append(LoopEvent(t_k, "veto", *self._pair_of(intent),
                                          detail=f"executing: {self._primitive}; "
-                                         f"{state.veto_reason}"))
+                                         f"{state.veto_reason}", during_idle=self._idle))
         if bool(out.done) and not self.done:
             self.done, self.done_s = True, t_k
 
@@ -347,7 +348,7 @@ def run_loop(activity, trigger: str = "recogniser", seed: int = 0, faults=(), mo
         n_primitives=len(primitives), primitives_done=matched_primitives(primitives, records),
         time_s=log.done_s if log.done else context.get_time(),
         idle_s=float(samples.idle.sum() / 60.0), wall_time_s=wall,
-        model=str(parts.model_dir) if trigger == "recogniser" else "",
+        model=portable_path(parts.model_dir) if trigger == "recogniser" else "",
         latency_reference="onset", events=sorted(log.events, key=lambda e: e.t_s),
     )
     loop_run.completed = bool(log.done and loop_run.primitives_done == loop_run.n_primitives
