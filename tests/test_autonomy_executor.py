@@ -354,11 +354,13 @@ def test_a_manipulation_with_none_left_counts_for_the_one_left(parts):
     p = {("manipulate", "mug"): 0.5, ("manipulate", "spoon"): 0.2, ("reach", "pitcher"): 0.1,
          ("manipulate", "pitcher"): 0.1}
 
-    def left(hint, held="spoon", config=CONFIG):
+    by_hint = replace(CONFIG, left_by_state=False)  # the hints alone here
+
+    def left(hint, held="spoon", config=by_hint):
         executor = PrimitiveExecutor(planner, handles, config)
         context = executor.CreateDefaultContext()
         executor.GetInputPort("subverb").FixValue(context, AbstractValue.Make(hint))
-        return executor._manipulation_left(context, p, held)
+        return executor._manipulation_left(context, executor.state(context), 0.0, p, held)
 
     out = left("mug=none;pitcher=stir;pitcher_lid=none")
     assert out[("manipulate", "pitcher")] == pytest.approx(0.8)  # 0.1 + the mug's and spoon's
@@ -368,7 +370,32 @@ def test_a_manipulation_with_none_left_counts_for_the_one_left(parts):
     assert left("stir") == p  # a script's hint says nothing of the other targets
     assert left("mug=none;pitcher=stir", held="") == p
     assert left("mug=none;pitcher=stir",
-                config=replace(CONFIG, manipulation_left=False)) == p
+                config=replace(by_hint, manipulation_left=False)) == p
+
+
+@pytest.mark.parametrize("scooped, config, expected", [
+    (True, CONFIG, ("manipulate", "mug")),      # loaded: the pitcher's scoop is ruled out now
+    (False, CONFIG, ("manipulate", "pitcher")),  # empty: both acts can be done, as they are
+    (True, replace(CONFIG, left_by_state=False), ("manipulate", "pitcher")),
+])
+def test_a_manipulation_the_held_object_s_state_rules_out_counts_for_the_one_left(
+        parts, scooped, config, expected):
+    """The powdered drink (confirm, seed 2): the spoon loaded from the pitcher, the pitcher's
+    second scoop and the mug's drop left, the recogniser said "manipulate pitcher" for 174 s
+    (27 proposals refused). With ``left_by_state`` a target whose next act the held object's
+    state rules out (a scoop with a loaded spoon) counts as having none left, and its
+    probability goes to the one left; with an empty spoon, or the option off, it stays."""
+    from gaze_autonomy.autonomy.executor import ExecutorState, PrimitiveRecord
+
+    executor, context = _holding_spoon(parts, config, "pitcher", "mug=drop;pitcher=scoop")
+    scoop = PrimitiveRecord("manipulate", "pitcher", "scoop", "spoon", "done", True, "")
+    state = ExecutorState(records=(scoop,) if scooped else ())
+    p = {("manipulate", "pitcher"): 0.8, ("move", "mug"): 0.1}
+    out = executor._manipulation_left(context, state, 0.0, p, "spoon")
+    assert max(out, key=out.get) == expected and out[expected] == pytest.approx(0.8)
+    # Far below the threshold it is not judged (each judgement poses the scene).
+    assert executor._manipulation_left(context, state, 0.0, {("manipulate", "pitcher"): 0.1},
+                                       "spoon") == {("manipulate", "pitcher"): 0.1}
 
 
 def test_a_manipulation_with_none_left_moves_to_the_one_left_first(parts):

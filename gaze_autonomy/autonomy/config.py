@@ -64,6 +64,9 @@ class ExecutorConfig:
     # (its subverb hint 'none', or a target the hint does not name) counts for the held
     # object's one manipulation left, where exactly one target has one.
     manipulation_left: bool = True
+    # ... and a target whose next act the held object's state rules out now (the loaded
+    # spoon's scoop) counts as having none left, where several have one.
+    left_by_state: bool = True
     # The probability of a move to where the held object already is for its next act there
     # (a spoon in the pitcher, its scoop next) counts for the act.
     manipulate_when_there: bool = True

@@ -301,25 +301,41 @@ class PrimitiveExecutor(LeafSystem):
             return frozenset({modes.candidate})
         return frozenset()
 
-    def _manipulation_left(self, context, probabilities: dict, held: str) -> dict:
+    def _manipulation_left(self, context, state: ExecutorState, t: float, probabilities: dict,
+                           held: str) -> dict:
         """With ``manipulation_left``: the probability of a manipulation the recipe has none
         of left for the held object (a per-target subverb hint, ``RecipeSubverb``'s, saying
         ``NO_SUBVERB_LEFT`` there or not naming the target) counts for the held object's one
         manipulation left, where exactly one target has one; the refused pair's is 0. The
         recogniser names the act but not always its target (the spray bottle by the sponge,
-        "manipulate mug" after the pour), and the planner would refuse that pair each time."""
+        "manipulate mug" after the pour), and the planner would refuse that pair each time.
+        With ``left_by_state`` as well, where several targets have one left, a target whose
+        next act the held object's state rules out now (``PrimitivePlanner.subverb_now``:
+        the loaded spoon's scoop in the pitcher, the drop into the mug next) counts as having
+        none left; judged only while a manipulation is near the threshold."""
         if not self._config.manipulation_left or not held:
             return probabilities
-        hints = per_target_hint(self._subverb.Eval(context))
+        hint = self._subverb.Eval(context)
+        hints = per_target_hint(hint)
         left = [name for name, subverbs in hints.items()
                 if subverbs and subverbs != NO_SUBVERB_LEFT]
+        none_now = set()
+        low = self._config.threshold - self._config.hysteresis
+        if (len(left) > 1 and self._config.left_by_state
+                and any(k[0] == "manipulate" and math.isfinite(p) and p >= low
+                        for k, p in probabilities.items())):
+            snapshot = self._snapshot(context, state, t)
+            none_now = {name for name in left if not self._planner.subverb_now(
+                snapshot, PrimitiveRequest("manipulate", name, hint))}
+            left = [name for name in left if name not in none_now]
         if len(left) != 1:
             return probabilities
         to = ("manipulate", left[0])
         out = dict(probabilities)
         for key, p in probabilities.items():
             if (key[0] == "manipulate" and key != to and math.isfinite(p) and p > 0.0
-                    and hints.get(key[1], "") in ("", NO_SUBVERB_LEFT)):
+                    and (hints.get(key[1], "") in ("", NO_SUBVERB_LEFT)
+                         or key[1] in none_now)):
                 _shift(out, key, to)
         return out
 
@@ -424,8 +440,8 @@ class PrimitiveExecutor(LeafSystem):
                        and self._safety_stop.Eval(context)[0] > 0.5)
         X_WO, held, held_index, _ = self._observe(context)
         probabilities = self._moves_first(
-            context, state, t, self._manipulation_left(context, self._probability_dict(context),
-                                                       held), held)
+            context, state, t, self._manipulation_left(
+                context, state, t, self._probability_dict(context), held), held)
         q = np.asarray(self._arm.Eval(context)[:7])
         modes = state.modes
         plan_ok, plan_reason, plan = None, "", None

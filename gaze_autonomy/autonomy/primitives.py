@@ -1185,6 +1185,22 @@ class PrimitivePlanner:
         those are refused as they are."""
         return self._at_target(snapshot, request) is False
 
+    def subverb_now(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> str:
+        """The subverb ``request``, a manipulation, would be planned with now (the hint's
+        first the held object's state allows: a drop needs a loaded spoon, a scoop an empty
+        one, a close the lid off its seat), or '' where it would be refused for that (no act
+        left, the state fits none). No IK: the affordance table, the hint and the poses."""
+        held = snapshot.held
+        if request.verb != "manipulate" or not held:
+            return ""
+        rules = self.affordances.subverbs(held, request.target)
+        if not rules:
+            return ""
+        try:
+            return self._choose_subverb(snapshot, request, rules)
+        except _Refuse:
+            return ""
+
     def done_in_place_now(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> bool:
         """Whether ``request``, a manipulation done where a move leaves the held object (as in
         ``move_comes_first``), can be done now: its subverb chosen and the object there."""

@@ -70,6 +70,13 @@ move_before_manipulate: true
 # (cleaning sponge, recogniser, nudge, seed 0, e33a0f7; 14 of 16). A hint that is not per
 # target (a script's) leaves the pairs as they are.
 manipulation_left: true
+# Where several targets have a manipulation left, one whose next act the held object's state
+# rules out now counts as having none: after the first scoop from the pitcher (the spoon
+# loaded, the pitcher's second scoop and the mug's drop left) the recogniser said "manipulate
+# pitcher" for 174 s while the person wanted the move to the mug, 27 proposals refused
+# (powdered drink, confirm, seed 2, 32c252d). With left_by_state its probability counts for
+# the drop into the mug, and (move_before_manipulate) for the move there.
+left_by_state: true
 # The other way from move_before_manipulate: the probability of a move to where the held object
 # already is for its next act there (the spoon in the pitcher after the stir, the scoop next)
 # counts for the act. The recogniser confuses the two (offline, 27 % of manipulate's steps are
