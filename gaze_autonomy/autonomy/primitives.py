@@ -1214,13 +1214,10 @@ class PrimitivePlanner:
                 or self.affordances.move_goal(held, target) is None
                 or not np.all(np.isfinite(snapshot.q))):
             return None
-        rules = self.affordances.subverbs(held, target)
-        try:
-            subverb = self._choose_subverb(snapshot, request, rules) if rules else ""
-        except _Refuse:
-            return None
+        subverb = self.subverb_now(snapshot, request)
         if subverb not in DONE_IN_PLACE:
-            return None  # a lid's or cap's act is judged by its seat (``_choose_subverb``)
+            # Refused anyway ('') or a lid's or cap's act, judged by its seat.
+            return None
         try:
             self._check_at_target(self.world.posed(snapshot), snapshot, held, target, subverb)
         except _Refuse:

@@ -7,7 +7,9 @@ import math
 import shlex
 from pathlib import Path
 
-DEFAULT_SHARED_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+from gaze_autonomy.packages import source_root
+
+DEFAULT_SHARED_DIR = source_root().parent / "shared" / "data"
 
 
 def run_stats(corpus_dir: Path, out: Path, shared_dir: Path | None, progress: bool = True):
