@@ -827,3 +827,36 @@ def test_a_spray_bottle_turned_half_a_turn_is_reached_by_its_half_turned_grasp(c
     X_WG = scene.X_WG(reach.stages[1].trajectory.final.q)  # the approach's end: the grasp
     X_want = turned @ geo.frame_in_object("spray_bottle", "grasp_half_turn")
     assert np.linalg.norm(X_WG[:3, 3] - X_want[:3, 3]) < 0.002
+
+
+def test_ignored_pairs_dropped_in_python_and_in_scene_graph(planner):
+    """A pair ignored is left out of the clearance queries whether it is dropped from the
+    results (``ignoring``) or filtered in SceneGraph (``drake_filtered``, where the queries
+    skip the Python filter for what SceneGraph filters), and one ignored inside the filter
+    is still dropped; all of it undone on leaving."""
+    snapshot = planner.world.initial_snapshot()
+    p_WG = planner.world.scene("").X_WG(snapshot.q)[:3, 3]
+    for name, dx in (("mug", 0.08), ("pitcher_lid", -0.08)):  # two objects beside the hand
+        snapshot.object_poses_W[name] = snapshot.object_poses_W[name].copy()
+        snapshot.object_poses_W[name][:3, 3] = p_WG + [dx, 0.0, 0.0]
+    scene = planner.world.posed(snapshot)
+    names = [*planner.world.object_names, "table"]
+
+    def near():
+        return {n for a, b, _ in scene._pairs(0.1) for n in names
+                if a in scene._ids(n) or b in scene._ids(n)}
+
+    before = near()
+    assert {"mug", "pitcher_lid"} <= before, before
+    first, second = "mug", "pitcher_lid"
+    with scene.ignoring([(first, "*")]):
+        assert near() == before - {first}
+        with scene.drake_filtered():
+            assert scene._filtered == 1
+            assert near() == before - {first}
+            with scene.ignoring([(second, "*")]):
+                assert near() == before - {first, second}
+            assert near() == before - {first}
+        assert scene._filtered == 0
+        assert near() == before - {first}
+    assert near() == before

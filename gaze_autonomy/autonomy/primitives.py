@@ -90,9 +90,14 @@ TRANSIT_CLEARANCE_M = 0.008  # IK clearance of transit goals
 CONTACT_CLEARANCE_M = 0.0005  # IK clearance of goals next to what they touch
 PATH_PENETRATION_M = 0.001   # a sampled path deeper than this into anything is refused
 # Collision checks along a path: wherever a joint has moved this far since the last check
-# (at the planner's fastest joint, 0.44 rad/s, every 34 ms; the tool moves <= ~12 mm), from
-# samples this far apart in time.
-PATH_CHECK_STEP_RAD = 0.015
+# (at the planner's fastest joint, 0.44 rad/s, every 68 ms; the tool moves <= ~24 mm), from
+# samples this far apart in time. Only the first spacing: where two points' clearances
+# cannot vouch for the motion between them (``_motion_bound_m``) the stretch is halved
+# until they do. 0.015 checked twice the points in free space; 0.03 gives the three
+# scripts' dry runs the same plans (one reach's deepest touch found differs, -0.37 against
+# -0.03 mm, both allowed) at a median plan ~15-25 % cheaper; 0.045 and 0.06 cost more in
+# all, the wider query each point then needs (docs/studies/planning_time/dry_runs.py).
+PATH_CHECK_STEP_RAD = 0.03
 # The most any joint may turn between consecutive IK points of a line (points 5 mm - 5 cm or
 # ≤ 15° apart): the three scenarios' dry runs turn a joint at most 0.66 rad between points;
 # a point solved from another seed on another branch jumped 3.5 rad (the spray bottle's reach)

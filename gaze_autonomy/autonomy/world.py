@@ -120,6 +120,9 @@ class PlanningScene:
             self.robot_bodies,
         )
         self._ignored, self._ignored_names, self._id_sets = [], [], {}
+        # How many of ``_ignored`` (its first entries) SceneGraph filters already
+        # (``drake_filtered``): the queries need not drop those pairs again in Python.
+        self._filtered = 0
         self.chain = kinematics.arm_chain(plant, self.plant_context, self.arm_instance,
                                           self.gripper_frame)
 
@@ -208,7 +211,7 @@ class PlanningScene:
         return self._id_sets[name]
 
     def _kept_ids(self, a, b) -> bool:
-        for A, B in self._ignored:
+        for A, B in self._ignored[self._filtered:]:
             if ((a in A and (B is None or b in B)) or (b in A and (B is None or a in B))):
                 return False
         return True
@@ -217,8 +220,9 @@ class PlanningScene:
         """Signed distances (id_A, id_B, distance) of the kept pairs within the bound."""
         query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance_m)
-        return [(p.id_A, p.id_B, p.distance) for p in pairs
-                if not self._ignored or self._kept_ids(p.id_A, p.id_B)]
+        if len(self._ignored) == self._filtered:
+            return [(p.id_A, p.id_B, p.distance) for p in pairs]
+        return [(p.id_A, p.id_B, p.distance) for p in pairs if self._kept_ids(p.id_A, p.id_B)]
 
     def clearances_m(self, q=None, max_distance_m: float = CLEARANCE_QUERY_M):
         """(all, arm links): the smallest signed distance between the robot (with the held
@@ -273,6 +277,7 @@ class _Ignoring:
 class _TransientFilter:
     def __init__(self, scene: PlanningScene, pairs):
         self._scene, self._pairs, self._ids = scene, list(pairs), []
+        self._filtered_before = scene._filtered
 
     def __enter__(self):
         for a, b in self._pairs:
@@ -280,11 +285,16 @@ class _TransientFilter:
                 self._scene.geometries(a), self._scene.geometries(b)
             )
             self._ids.append(self._scene._filters.ApplyTransient(declaration))
+        # Every pair being ignored is now filtered in SceneGraph (pairs ignored later, inside
+        # this context, are still dropped in Python).
+        self._filtered_before = self._scene._filtered
+        self._scene._filtered = len(self._scene._ignored)
         return self._scene
 
     def __exit__(self, *exc):
         for i in self._ids:
             self._scene._filters.RemoveDeclaration(i)
+        self._scene._filtered = self._filtered_before
         return False
 
 

@@ -1,0 +1,85 @@
+"""Dry runs of the three scenarios' scripts: each primitive planned on the world the last
+plan leaves (``primitives.planned_outcome``, no simulation), every planning scene built
+first (as the executor does), CPU time per plan.
+
+For comparing planner settings at equal plans: each setting's plans (durations, IK goals,
+clearance) are printed beside the first setting's, with the CPU-time median and total.
+
+    python docs/studies/planning_time/dry_runs.py --step-rad 0.015,0.03 [--repeats 2]
+
+Settings run interleaved (a, b, b, a, ...) so a loaded machine's drift falls on both.
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+SCENARIOS = ("powdered_drink", "instant_coffee", "cleaning_sponge")
+
+
+def dry_run(step_rad: float):
+    """[(scenario, primitive, duration_s, ik_goals, clearance_mm, cpu_ms)] for one setting."""
+    import gaze_autonomy.autonomy.primitives as P
+    from gaze_autonomy.autonomy.commands import scenario_intent
+    from gaze_autonomy.autonomy.config import load_affordances
+    from gaze_autonomy.autonomy.execute import set_down_gaze_point
+    from gaze_autonomy.autonomy.world import PlanningWorld
+
+    P.path_check_points.__defaults__ = (step_rad, P.PATH_SAMPLE_S, False)
+    rows = []
+    for name in SCENARIOS:
+        scenario, steps = scenario_intent(name)
+        world = PlanningWorld(scenario).build_scenes()
+        planner = P.PrimitivePlanner(world, load_affordances())
+        snapshot, held = world.initial_snapshot(), ""
+        for step in steps:
+            gaze = (set_down_gaze_point(scenario, held)
+                    if step.verb == "set_down" and held else None)
+            request = P.PrimitiveRequest(step.verb, step.target, step.subverb, gaze_point_W=gaze)
+            c0 = time.process_time()
+            plan = planner.plan(snapshot, request)
+            cpu_ms = (time.process_time() - c0) * 1e3
+            label = f"{step.verb} {step.target} {step.subverb}".strip()
+            if not isinstance(plan, P.Plan):
+                rows.append((name, label, float("nan"), 0, float("nan"), cpu_ms))
+                break
+            duration = sum(s.trajectory.duration for s in plan.stages if s.trajectory)
+            rows.append((name, label, round(duration, 3), plan.ik_goals,
+                         round(plan.min_clearance_m * 1e3, 3), cpu_ms))
+            snapshot = P.planned_outcome(world, snapshot, plan)
+            if step.verb == "reach":
+                held = step.target
+            elif step.verb == "set_down" or plan.subverb in ("close", "screw"):
+                held = ""
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--step-rad", default="0.015,0.03",
+                        help="comma list of path check spacings (PATH_CHECK_STEP_RAD)")
+    parser.add_argument("--repeats", type=int, default=1)
+    args = parser.parse_args()
+    settings = [float(s) for s in args.step_rad.split(",")]
+    order = []
+    for r in range(args.repeats):
+        order += settings if r % 2 == 0 else settings[::-1]
+    runs = {s: [] for s in settings}
+    for s in order:
+        runs[s].append(dry_run(s))
+    reference = runs[settings[0]][0]
+    for s in settings:
+        rows = runs[s][0]
+        same = [a[:5] == b[:5] for a, b in zip(reference, rows)] + [len(rows) == len(reference)]
+        ms = np.array([[row[5] for row in run] for run in runs[s]])
+        print(f"step {s:.3f} rad: {len(rows)} plans, {sum(same) - 1} the same as step "
+              f"{settings[0]:.3f}; CPU p50 " + " / ".join(f"{np.median(m):.1f}" for m in ms)
+              + " ms, total " + " / ".join(f"{m.sum() / 1e3:.1f}" for m in ms) + " s")
+        for a, b in zip(reference, rows):
+            if a[:5] != b[:5]:
+                print(f"    {b[0]} {b[1]}: {a[2:5]} -> {b[2:5]} (duration s, goals, clear mm)")
+
+
+if __name__ == "__main__":
+    main()
