@@ -71,12 +71,12 @@ def main():
     reference = runs[settings[0]][0]
     for s in settings:
         rows = runs[s][0]
-        same = [a[:5] == b[:5] for a, b in zip(reference, rows)] + [len(rows) == len(reference)]
+        same = [a[:5] == b[:5] for a, b in zip(reference, rows, strict=False)]
         ms = np.array([[row[5] for row in run] for run in runs[s]])
-        print(f"step {s:.3f} rad: {len(rows)} plans, {sum(same) - 1} the same as step "
+        print(f"step {s:.3f} rad: {len(rows)} plans, {sum(same)} the same as step "
               f"{settings[0]:.3f}; CPU p50 " + " / ".join(f"{np.median(m):.1f}" for m in ms)
               + " ms, total " + " / ".join(f"{m.sum() / 1e3:.1f}" for m in ms) + " s")
-        for a, b in zip(reference, rows):
+        for a, b in zip(reference, rows, strict=False):
             if a[:5] != b[:5]:
                 print(f"    {b[0]} {b[1]}: {a[2:5]} -> {b[2:5]} (duration s, goals, clear mm)")
 
