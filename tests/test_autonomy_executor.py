@@ -277,6 +277,11 @@ def test_a_veto_in_a_set_downs_retreat_keeps_it_done_when_its_post_condition_hol
     assert "veto" in record.detail
 
 
+def snapshot_of(executor, context, state=None):
+    """The snapshot callable an update hands the executor's probability rules."""
+    return lambda: executor._snapshot(context, state or executor.state(context), 0.0)
+
+
 def _holding_spoon(parts, config, target, subverb=""):
     """An executor whose arm holds the spoon where its reach grasps it (a dry run), the
     intent "manipulate ``target``" at probability 1, the subverb hint ``subverb``."""
@@ -316,6 +321,9 @@ def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_firs
     config = replace(CONFIG, move_before_manipulate=move_first, confirm_required=confirm)
     executor, context = _holding_spoon(parts, config, "mug")
     held_still = arm(executor, context).copy()
+    built = []  # the times a snapshot was built at: once an update at most (the rule and
+    snapshot = executor._snapshot  # the planner in the same update share it)
+    executor._snapshot = lambda c, s, t: built.append(t) or snapshot(c, s, t)
     simulator = Simulator(executor, context)
     t = 0.0
     while mode(executor, context) not in (Mode.EXECUTING, Mode.IDLE) or t < 0.1:
@@ -324,6 +332,7 @@ def test_a_manipulation_fired_before_the_move_moves_there_first(parts, move_firs
         if confirm and mode(executor, context) == Mode.ARMED:
             break
         assert t < 1.0
+    assert built and len(built) == len(set(built)), built
     state = executor.state(context)
     if confirm:
         assert mode(executor, context) == Mode.ARMED and state.modes.candidate == ("move", "mug")
@@ -360,7 +369,7 @@ def test_a_manipulation_with_none_left_counts_for_the_one_left(parts):
         executor = PrimitiveExecutor(planner, handles, config)
         context = executor.CreateDefaultContext()
         executor.GetInputPort("subverb").FixValue(context, AbstractValue.Make(hint))
-        return executor._manipulation_left(context, executor.state(context), 0.0, p, held)
+        return executor._manipulation_left(context, snapshot_of(executor, context), p, held)
 
     out = left("mug=none;pitcher=stir;pitcher_lid=none")
     assert out[("manipulate", "pitcher")] == pytest.approx(0.8)  # 0.1 + the mug's and spoon's
@@ -391,10 +400,11 @@ def test_a_manipulation_the_held_object_s_state_rules_out_counts_for_the_one_lef
     scoop = PrimitiveRecord("manipulate", "pitcher", "scoop", "spoon", "done", True, "")
     state = ExecutorState(records=(scoop,) if scooped else ())
     p = {("manipulate", "pitcher"): 0.8, ("move", "mug"): 0.1}
-    out = executor._manipulation_left(context, state, 0.0, p, "spoon")
+    snapshot = snapshot_of(executor, context, state)
+    out = executor._manipulation_left(context, snapshot, p, "spoon")
     assert max(out, key=out.get) == expected and out[expected] == pytest.approx(0.8)
     # Far below the threshold it is not judged (each judgement poses the scene).
-    assert executor._manipulation_left(context, state, 0.0, {("manipulate", "pitcher"): 0.1},
+    assert executor._manipulation_left(context, snapshot, {("manipulate", "pitcher"): 0.1},
                                        "spoon") == {("manipulate", "pitcher"): 0.1}
 
 
@@ -448,7 +458,7 @@ def test_a_move_to_where_the_held_object_is_for_its_next_act_counts_for_the_act(
                                      {("move", "pitcher"): 0.8})):
         executor, context = _holding_spoon(parts, config, "pitcher")
         monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a, t=there: t)
-        out = executor._moves_first(context, executor.state(context), 0.0, p, "spoon")
+        out = executor._moves_first(context, snapshot_of(executor, context), p, "spoon")
         assert {k: v for k, v in out.items() if v > 0.5} == expected
 
 
@@ -473,9 +483,12 @@ def test_the_manipulation_just_done_is_renewed_when_the_next_act_there_is_anothe
     drop = PrimitiveRecord("manipulate", "mug", "drop", "spoon", "done", True, "")
     state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({stir})),
                           records=(drop,))
-    out = executor._renewed(context, state, 0.0, {stir: 0.9}, "spoon")
+    out = executor._renewed(context, state, snapshot_of(executor, context, state),
+                           {stir: 0.9}, "spoon")
     assert out == (frozenset({stir}) if renewed else frozenset())
     # Never while the pair is low (it is released anyway), nor while executing.
-    assert not executor._renewed(context, state, 0.0, {stir: 0.2}, "spoon")
+    assert not executor._renewed(context, state, snapshot_of(executor, context, state),
+                                  {stir: 0.2}, "spoon")
     executing = replace(state, modes=replace(state.modes, mode=Mode.EXECUTING))
-    assert not executor._renewed(context, executing, 0.0, {stir: 0.9}, "spoon")
+    assert not executor._renewed(
+        context, executing, snapshot_of(executor, context, executing), {stir: 0.9}, "spoon")

@@ -7,6 +7,7 @@ system's only state is one abstract ``ExecutorState`` value in its Context, repl
 mutated) by a periodic unrestricted update every ``config.period_s``.
 """
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 
@@ -301,8 +302,7 @@ class PrimitiveExecutor(LeafSystem):
             return frozenset({modes.candidate})
         return frozenset()
 
-    def _manipulation_left(self, context, state: ExecutorState, t: float, probabilities: dict,
-                           held: str) -> dict:
+    def _manipulation_left(self, context, snapshot, probabilities: dict, held: str) -> dict:
         """With ``manipulation_left``: the probability of a manipulation the recipe has none
         of left for the held object (a per-target subverb hint, ``RecipeSubverb``'s, saying
         ``NO_SUBVERB_LEFT`` there or not naming the target) counts for the held object's one
@@ -324,9 +324,8 @@ class PrimitiveExecutor(LeafSystem):
         if (len(left) > 1 and self._config.left_by_state
                 and any(k[0] == "manipulate" and math.isfinite(p) and p >= low
                         for k, p in probabilities.items())):
-            snapshot = self._snapshot(context, state, t)
             none_now = {name for name in left if not self._planner.subverb_now(
-                snapshot, PrimitiveRequest("manipulate", name, hint))}
+                snapshot(), PrimitiveRequest("manipulate", name, hint))}
             left = [name for name in left if name not in none_now]
         if len(left) != 1:
             return probabilities
@@ -339,8 +338,7 @@ class PrimitiveExecutor(LeafSystem):
                 _shift(out, key, to)
         return out
 
-    def _moves_first(self, context, state: ExecutorState, t: float, probabilities: dict,
-                     held: str) -> dict:
+    def _moves_first(self, context, snapshot, probabilities: dict, held: str) -> dict:
         """With ``move_before_manipulate``: the probability of a manipulation of a target the
         held object is not at yet (``PrimitivePlanner.move_comes_first``) counts for the move
         there, its precondition, and the manipulation's is 0. The recogniser sees no arm
@@ -361,21 +359,20 @@ class PrimitiveExecutor(LeafSystem):
                  and math.isfinite(p) and p >= low]
         if not asked:
             return probabilities
-        snapshot = self._snapshot(context, state, t)
         subverb = self._subverb.Eval(context)
         out = dict(probabilities)
         for key in asked:
             act = PrimitiveRequest("manipulate", key[1], subverb)
-            if key[0] == "manipulate" and self._planner.move_comes_first(snapshot, act):
+            if key[0] == "manipulate" and self._planner.move_comes_first(snapshot(), act):
                 to = ("move", key[1])
-            elif key[0] == "move" and self._planner.done_in_place_now(snapshot, act):
+            elif key[0] == "move" and self._planner.done_in_place_now(snapshot(), act):
                 to = ("manipulate", key[1])
             else:
                 continue
             _shift(out, key, to)
         return out
 
-    def _renewed(self, context, state: ExecutorState, t: float, probabilities: dict,
+    def _renewed(self, context, state: ExecutorState, snapshot, probabilities: dict,
                  held: str) -> frozenset:
         """With ``renew_in_place``: the spent pair of the manipulation last done, when the
         recipe's next act on its target (the subverb hint's first there) is another one, done
@@ -399,7 +396,7 @@ class PrimitiveExecutor(LeafSystem):
         if next_act in ("", NO_SUBVERB_LEFT, last.subverb):
             return frozenset()
         request = PrimitiveRequest("manipulate", last.target, hint)
-        if not self._planner.done_in_place_now(self._snapshot(context, state, t), request):
+        if not self._planner.done_in_place_now(snapshot(), request):
             return frozenset()
         return frozenset({key})
 
@@ -410,6 +407,7 @@ class PrimitiveExecutor(LeafSystem):
         return self._planner.affordances.disallowed(probabilities, held, TABLE)
 
     def _snapshot(self, context, state: ExecutorState, t: float) -> WorldSnapshot:
+        """The world as the planner sees it now."""
         X_WO, held, _, X_WG = self._observe(context)
         cmd = commanded(state, t)
         X_GO = np.linalg.inv(X_WG) @ X_WO[held] if held else None
@@ -439,9 +437,14 @@ class PrimitiveExecutor(LeafSystem):
         safety_stop = (self._safety_stop.HasValue(context)
                        and self._safety_stop.Eval(context)[0] > 0.5)
         X_WO, held, held_index, _ = self._observe(context)
+        # The world as the planner sees it, built once an update and only if asked for (the
+        # probability rules below, the planner, the renewal): from the inputs and the state
+        # the update started from (what the update adds to it, a refusal's record, changes
+        # neither the commanded arm nor the held load).
+        snapshot = functools.cache(lambda start=state: self._snapshot(context, start, t))
         probabilities = self._moves_first(
-            context, state, t, self._manipulation_left(
-                context, state, t, self._probability_dict(context), held), held)
+            context, snapshot, self._manipulation_left(
+                context, snapshot, self._probability_dict(context), held), held)
         q = np.asarray(self._arm.Eval(context)[:7])
         modes = state.modes
         plan_ok, plan_reason, plan = None, "", None
@@ -449,7 +452,7 @@ class PrimitiveExecutor(LeafSystem):
             verb, target = modes.active
             gaze = tuple(self._gaze.Eval(context))
             request = PrimitiveRequest(verb, target, self._subverb.Eval(context), gaze)
-            result = self._planner.plan(self._snapshot(context, state, t), request)
+            result = self._planner.plan(snapshot(), request)
             plan_ok = isinstance(result, Plan)
             plan = result if plan_ok else None
             plan_reason = "" if plan_ok else result.reason
@@ -477,7 +480,7 @@ class PrimitiveExecutor(LeafSystem):
             execution=execution, execution_reason=execution_reason, retargetable=retargetable,
             target_moved=moved, disallowed=self._disallowed(probabilities, held),
             waiting=self._waiting(context, modes, held),
-            renewed=self._renewed(context, state, t, probabilities, held),
+            renewed=self._renewed(context, state, snapshot, probabilities, held),
         ), self._config)
         state = replace(state, modes=new_modes)
 

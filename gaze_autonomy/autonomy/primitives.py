@@ -1665,7 +1665,7 @@ def planned_outcome(world: PlanningWorld, snapshot: WorldSnapshot, plan: Plan) -
     ahead without simulating it (dry runs, the benchmark)."""
     scene = world.scene("")
     q, held, X_GO = snapshot.q, snapshot.held, snapshot.X_GO
-    poses = dict(snapshot.object_poses_W)
+    poses = {name: X.copy() for name, X in snapshot.object_poses_W.items()}
     width = snapshot.gripper_width_m
     load, loads = snapshot.held_load, dict(snapshot.loads)
     if plan.request.verb == "manipulate":
