@@ -492,3 +492,45 @@ def test_the_manipulation_just_done_is_renewed_when_the_next_act_there_is_anothe
     executing = replace(state, modes=replace(state.modes, mode=Mode.EXECUTING))
     assert not executor._renewed(
         context, executing, snapshot_of(executor, context, executing), {stir: 0.9}, "spoon")
+
+
+def test_plans_keep_out_of_the_head_where_the_head_pose_input_has_it(parts):
+    """The planner's head sphere stands where the connected ``head_pose`` puts the person's
+    head (the loop's operators sit 46-52 mm from the scenario's head; a reach planned round
+    the scenario's head passed the forearm 99.7 mm from theirs, a safety stop). Unconnected,
+    or at the nominal head, the reach is planned; with the head over the pitcher it is
+    refused; a non-finite head pose gives no plan and no motion."""
+    from pydrake.math import RigidTransform
+
+    from gaze_autonomy.autonomy.primitives import Plan, PrimitiveRequest, Refusal
+    from gaze_autonomy.scene.scenario import head_sphere_centre_W, pose_matrix
+
+    handles, poses, planner = parts
+    scenario = planner.world.scenario
+    X_WH0 = pose_matrix(scenario.head)
+    executor, context = make(parts, "reach", "pitcher")
+    state = executor.state(context)
+    assert executor._snapshot(context, state, 0.0).p_W_head is None  # unconnected
+    head = executor.GetInputPort("head_pose")
+    head.FixValue(context, RigidTransform(X_WH0))
+    snapshot = executor._snapshot(context, state, 0.0)
+    np.testing.assert_allclose(snapshot.p_W_head, head_sphere_centre_W(scenario), atol=1e-12)
+    request = PrimitiveRequest("reach", "pitcher")
+    assert isinstance(planner.plan(snapshot, request), Plan)
+    # The head moved so that its sphere's centre is 10 cm above the pitcher.
+    p_target = poses[int(handles.object_body("pitcher").index())].translation() + [0, 0, 0.1]
+    X_WH = X_WH0.copy()
+    X_WH[:3, 3] += p_target - head_sphere_centre_W(scenario, X_WH0)
+    head.FixValue(context, RigidTransform(X_WH))
+    snapshot = executor._snapshot(context, state, 0.0)
+    np.testing.assert_allclose(snapshot.p_W_head, p_target, atol=1e-9)
+    refusal = planner.plan(snapshot, request)
+    assert isinstance(refusal, Refusal), refusal
+    X_bad = X_WH0.copy()
+    X_bad[0, 3] = np.nan
+    head.FixValue(context, RigidTransform(X_bad))
+    still = arm(executor, context).copy()
+    Simulator(executor, context).AdvanceTo(0.3)
+    (record,) = executor.state(context).records
+    assert record.outcome == "refused" and "head pose is not finite" in record.detail
+    assert np.array_equal(arm(executor, context), still)

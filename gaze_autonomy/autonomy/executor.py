@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.autonomy import postconditions
@@ -39,6 +40,7 @@ from gaze_autonomy.autonomy.world import WorldSnapshot
 from gaze_autonomy.errors import SceneError
 from gaze_autonomy.recording.types import VERBS
 from gaze_autonomy.scene.arm import GRIPPER_STROKE_M
+from gaze_autonomy.scene.scenario import head_sphere_centre_W
 
 # A motion stage ends once the arm is within this of the trajectory's end (or after the wait).
 SETTLE_TOL_RAD = 0.002
@@ -209,6 +211,10 @@ class PrimitiveExecutor(LeafSystem):
       - ``buttons`` (3): confirm, veto, stop (pressed > 0.5).
       - ``safety_stop`` (1, optional): a safety monitor's latched stop (> 0.5 acts as the stop
         button, held); unconnected means no monitor.
+      - ``head_pose`` (abstract RigidTransform X_WH, optional): the person's head frame now
+        (the eye tracker's head pose; the simulated operator's ``head_pose``): plans keep out
+        of the head sphere where it is (``scenario.head_sphere_centre_W``); unconnected, where
+        the scenario has it.
     Output ports:
       - ``arm_desired_state`` (14), ``gripper_command`` (1), ``grasp_command`` (1): to the
         station (or through a safety monitor).
@@ -246,6 +252,8 @@ class PrimitiveExecutor(LeafSystem):
         self._grasp = self.DeclareVectorInputPort("grasp_state", 1)
         self._buttons = self.DeclareVectorInputPort("buttons", 3)
         self._safety_stop = self.DeclareVectorInputPort("safety_stop", 1)
+        self._head_pose = self.DeclareAbstractInputPort(
+            "head_pose", AbstractValue.Make(RigidTransform()))
 
         self._state_index = self.DeclareAbstractState(
             AbstractValue.Make(ExecutorState(hold_q=q0)))
@@ -411,9 +419,13 @@ class PrimitiveExecutor(LeafSystem):
         X_WO, held, _, X_WG = self._observe(context)
         cmd = commanded(state, t)
         X_GO = np.linalg.inv(X_WG) @ X_WO[held] if held else None
+        p_W_head = None
+        if self._head_pose.HasValue(context):
+            p_W_head = head_sphere_centre_W(self._planner.world.scenario,
+                                            self._head_pose.Eval(context).GetAsMatrix4())
         return WorldSnapshot(q=cmd.q, v=cmd.v, a=cmd.a, object_poses_W=X_WO, held=held,
                              X_GO=X_GO, gripper_width_m=float(self._gripper.Eval(context)[0]),
-                             held_load=held_load(state.records, held))
+                             held_load=held_load(state.records, held), p_W_head=p_W_head)
 
     def _record(self, state: ExecutorState, outcome, met, detail, t) -> PrimitiveRecord:
         plan = state.plan

@@ -369,6 +369,8 @@ class PrimitivePlanner:
                           f"{allowed([*names, TABLE])}")
         if not np.all(np.isfinite(snapshot.q)):
             raise _Refuse("the arm state is not finite")
+        if snapshot.p_W_head is not None and not np.all(np.isfinite(snapshot.p_W_head)):
+            raise _Refuse("the person's head pose is not finite")
         # What is held and the affordance table alone (the executor's trigger conditions on
         # the same rule with ``allowable_only``).
         reason = self.affordances.refusal(request.verb, request.target, snapshot.held, TABLE)

@@ -18,7 +18,7 @@ from pydrake.geometry import CollisionFilterDeclaration, GeometrySet, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlantConfig
-from pydrake.multibody.tree import QuaternionFloatingJoint
+from pydrake.multibody.tree import QuaternionFloatingJoint, SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
 from gaze_autonomy.autonomy import geometry, kinematics
@@ -41,6 +41,8 @@ HEAD_KEEP_OUT_M = 0.115
 # Pairs farther apart than this are not reported by clearance queries (a clearance reported
 # as this bound means "at least this").
 CLEARANCE_QUERY_M = 0.03
+# The planning scene's body that carries the person's head sphere (grown by HEAD_KEEP_OUT_M).
+HEAD_BODY_NAME = "person_head"
 # The name ``PlanningScene.geometries`` gives the gripper's collision geometries by.
 GRIPPER_GEOMETRIES = "<gripper>"
 
@@ -63,6 +65,9 @@ class WorldSnapshot:
     # What the objects not held carry (a spoon set down loaded keeps its load, as in
     # ``primitives.held_load``): for the dry run (``planned_outcome``), object -> container.
     loads: dict = field(default_factory=dict)
+    # Where the person's head sphere is now (its centre, (3,) m; ``scenario.
+    # head_sphere_centre_W`` of the head pose the eye tracker gives): None, the scenario's.
+    p_W_head: np.ndarray | None = None
 
 
 class PlanningScene:
@@ -79,10 +84,16 @@ class PlanningScene:
             plant.world_frame(), self.table_body.body_frame(),
             RigidTransform(pose_matrix(scenario.table)),
         )
-        # The person's head, grown by the keep-out distance: an obstacle like any other.
-        p_WC, radius = person_head_sphere(scenario)
+        # The person's head, grown by the keep-out distance: an obstacle like any other, on a
+        # free body so that it stands where the snapshot has the head (the person's seated
+        # posture and head turns move it by centimetres: 46-52 mm from the scenario's head
+        # for two of the loop's operators, where a reach passed the forearm 99.7 mm from it).
+        self._p_W_head_nominal, radius = person_head_sphere(scenario)
+        self.head_body = plant.AddRigidBody(
+            HEAD_BODY_NAME, plant.AddModelInstance(HEAD_BODY_NAME),
+            SpatialInertia.SolidSphereWithMass(1.0, radius))
         plant.RegisterCollisionGeometry(
-            plant.world_body(), RigidTransform(p_WC), Sphere(radius + HEAD_KEEP_OUT_M),
+            self.head_body, RigidTransform(), Sphere(radius + HEAD_KEEP_OUT_M),
             "person_head_keep_out", CoulombFriction(0.0, 0.0))
         self.object_names = tuple(p.name for p in scenario.objects)
         self.bodies = {}
@@ -167,6 +178,9 @@ class PlanningScene:
             if snapshot.X_GO is None:
                 raise SceneError(f"snapshot holds '{self.held}' but gives no grasp offset X_GO")
             self.held_joint.SetPose(ctx, RigidTransform(snapshot.X_GO))
+        p_W_head = (self._p_W_head_nominal if snapshot.p_W_head is None
+                    else np.asarray(snapshot.p_W_head, dtype=float))
+        plant.SetFreeBodyPose(ctx, self.head_body, RigidTransform(p_W_head))
         fingers = controllers.width_to_finger_positions_matrix()[:2, 0] * snapshot.gripper_width_m
         plant.SetPositions(ctx, self.gripper_instance, fingers)
         self.set_arm(snapshot.q)

@@ -273,6 +273,8 @@ def _add_executor(builder, parts: LoopParts, config, safety_config) -> None:
     builder.Connect(parts.gaze_point.GetOutputPort("gaze_point"),
                     executor.GetInputPort("gaze_point"))
     builder.Connect(op.GetOutputPort("buttons"), executor.GetInputPort("buttons"))
+    # The planner keeps out of the head where the person holds it (the monitor checks there).
+    builder.Connect(op.GetOutputPort("head_pose"), executor.GetInputPort("head_pose"))
     if config.confirm_required or config.confirm_after_vetoes > 0:
         proposal = builder.AddNamedSystem("proposal", PrimitiveProposal(handles.object_names))
         builder.Connect(executor.GetOutputPort("current_primitive"),

@@ -395,6 +395,19 @@ def person_head_sphere(scenario: Scenario) -> tuple[np.ndarray, float]:
     return p_WC, float(sphere.radius_m)
 
 
+def head_sphere_centre_W(scenario: Scenario, X_WH=None) -> np.ndarray:
+    """The head sphere's centre (3,) when the head frame is at ``X_WH`` (4×4; None: the
+    scenario's nominal head, ``person_head_sphere``): the sphere keeps its place in the head
+    frame, as it has at the nominal head."""
+    p_WC, _ = person_head_sphere(scenario)
+    if X_WH is None:
+        return p_WC
+    X_WH0 = pose_matrix(scenario.head)
+    p_HC = X_WH0[:3, :3].T @ (p_WC - X_WH0[:3, 3])
+    X_WH = np.asarray(X_WH, dtype=float)
+    return X_WH[:3, :3] @ p_HC + X_WH[:3, 3]
+
+
 def object_poses(scenario: Scenario) -> dict[str, np.ndarray]:
     """World poses X_WO (4, 4) of the scenario's objects, lids resolved onto their seats."""
     from gaze_autonomy.scene.catalogue import object_spec
