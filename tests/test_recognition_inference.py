@@ -7,7 +7,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gaze_autonomy.features.config import FeatureConfig
-from gaze_autonomy.recognition.inference import INVALID, marginals, mode_filter, split_pairs
+from gaze_autonomy.recognition.inference import (
+    INVALID,
+    marginals,
+    mode_filter,
+    mode_filter_step,
+    split_pairs,
+)
+from gaze_autonomy.recognition.predict import filtered_outputs, filtered_step
 
 
 def test_class_names_are_verb_major_pairs():
@@ -57,3 +64,28 @@ def test_mode_filter_matches_a_step_by_step_count(pred, m):
         tied = {c for c, k in counts.items() if k == best}
         latest = next(p for p in reversed(window) if p in tied)
         assert out[i] == latest
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.integers(-1, 5), min_size=1, max_size=40), st.integers(1, 15))
+def test_the_one_step_mode_filter_is_the_vectorised_one(pred, m):
+    out = mode_filter(np.array(pred), m)
+    for i in range(len(pred)):
+        assert mode_filter_step(pred[max(0, i - m):i]) == out[i]
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6), st.floats(0.0, 0.5))
+def test_the_one_step_filter_is_the_last_row_of_filtered_outputs(seed, m, p_invalid):
+    rng = np.random.default_rng(seed)
+    # Probabilities on a coarse grid (equal maxima in a row, equal counts in the filter)
+    # and invalid (NaN) rows.
+    verb = rng.integers(0, 3, size=(m + 1, 4)) / 4.0
+    target = rng.integers(0, 3, size=(m + 1, 4)) / 4.0
+    nan = rng.random(m + 1) < p_invalid
+    verb[nan] = np.nan
+    target[nan & (rng.random(m + 1) < 0.5)] = np.nan
+    verb_raw, target_raw, verb_f, target_f, confidence = filtered_outputs(verb, target, m)
+    got = filtered_step(verb[-1], target[-1], verb_raw[:-1].tolist(), target_raw[:-1].tolist())
+    assert got[:4] == (verb_raw[-1], target_raw[-1], verb_f[-1], target_f[-1])
+    np.testing.assert_array_equal(got[4], confidence[-1])

@@ -91,3 +91,27 @@ def test_a_window_with_nan_gives_invalid_never_a_guess(setup):
     assert np.isnan(recogniser.GetOutputPort("confidence").Eval(context)[0])
     assert np.isnan(recogniser.GetOutputPort("pair_probabilities").Eval(context)).all()
     assert np.isnan(recogniser.GetOutputPort("verb_probabilities").Eval(context)).all()
+
+
+def test_the_one_window_network_call_is_the_models_inference_bit_for_bit(setup):
+    """WindowProbabilities(window) is Recogniser.probabilities of that window alone (the
+    online step's call; a batch of several gives other last bits)."""
+    import copy
+
+    import torch
+
+    from gaze_autonomy.recognition.model import WindowProbabilities
+
+    _, _, trial, trained = setup
+    x = windows([trial], CONFIG, labelled_only=False).x(np.arange(0, 400, 7))
+    all_seen = copy.deepcopy(trained.model)
+    all_seen.class_mask.fill_(True)
+    models = (trained.model.eval(), all_seen.eval())
+    assert not bool(models[0].class_mask.all())  # the tiny corpus leaves pairs unseen
+    for model in models:
+        one = WindowProbabilities(model)
+        for k in range(len(x)):
+            with torch.inference_mode():
+                expected = model.probabilities(torch.from_numpy(x[k : k + 1])).numpy()[0]
+            np.testing.assert_array_equal(one(x[k]), expected)
+            np.testing.assert_array_equal(one(x[k].ravel()), expected)

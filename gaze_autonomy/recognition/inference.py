@@ -69,6 +69,23 @@ def mode_filter(pred: np.ndarray, m: int = MODE_FILTER_STEPS) -> np.ndarray:
     return np.where(counts.max(axis=1) > 0, best, INVALID)
 
 
+def mode_filter_step(previous) -> int:
+    """:func:`mode_filter` of the step after ``previous`` (its m predictions, oldest first):
+    the same counting and tie rule on plain ints, for the online step, where the vectorised
+    filter over m + 1 steps costs ~100 µs for one row (tests/test_recognition_inference.py
+    holds the two equal)."""
+    counts: dict[int, int] = {}
+    last: dict[int, int] = {}
+    for j, c in enumerate(previous):
+        if c >= 0:
+            counts[c] = counts.get(c, 0) + 1
+            last[c] = j
+    if not counts:
+        return INVALID
+    # The most frequent; of equal counts the one seen last (one class per position: no ties).
+    return max(counts, key=lambda c: (counts[c], last[c]))
+
+
 def split_pairs(pair: np.ndarray, n_targets: int) -> tuple[np.ndarray, np.ndarray]:
     """Verb and target classes of pair classes (-1 stays -1 in both)."""
     pair = np.asarray(pair)

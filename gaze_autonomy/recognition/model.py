@@ -79,3 +79,45 @@ class Recogniser(nn.Module):
 
     def n_params(self) -> int:
         return sum(p.numel() for p in self.parameters())
+
+
+class WindowProbabilities:
+    """:meth:`Recogniser.probabilities` of one window at a time, for the online step.
+
+    The same kernel calls on the same tensors, hence the same numbers
+    (tests/test_recognition_systems.py checks them bit for bit), with what the modules redo on
+    every call done once here: the LSTM's zero initial state and its weight list, its
+    argument checks, the inverted class mask (left out when every class was seen: masking
+    nothing changes nothing), the module attribute look-ups. It holds the model's tensors, so
+    in-place weight updates (``load_state_dict``) are seen; a replaced submodule is not.
+    """
+
+    def __init__(self, model: Recogniser):
+        lstm = model.lstm
+        if lstm.num_layers != 1 or lstm.bidirectional or lstm.proj_size or not lstm.batch_first:
+            raise ValueError("WindowProbabilities takes the Recogniser's one-layer LSTM")
+        self._shape = (1, -1, lstm.input_size)
+        self._mean, self._std = model.feature_mean, model.feature_std
+        h0 = torch.zeros(1, 1, lstm.hidden_size)
+        self._hx = (h0, torch.zeros_like(h0))
+        self._lstm_weights = lstm.all_weights[0]  # w_ih, w_hh, b_ih, b_hh
+        self._lstm_bias = lstm.bias
+        self._dense = [(layer.weight, layer.bias) for layer in model.dense]
+        self._head = (model.head.weight, model.head.bias)
+        self._unseen = None if bool(model.class_mask.all()) else ~model.class_mask
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """(C,) float32 pair probabilities of one raw float32 window x (w, F) or (1, w, F)."""
+        with torch.inference_mode():
+            z = (torch.from_numpy(x).reshape(self._shape) - self._mean) / self._std
+            # nn.LSTM's own call in eval mode: (input, hx, weights, has_biases, num_layers,
+            # dropout, train, bidirectional, batch_first) -> (output, h, c).
+            _, h, _ = torch.lstm(z, self._hx, self._lstm_weights, self._lstm_bias, 1, 0.0,
+                                 False, False, True)
+            y = h[0]  # (1, H)
+            for weight, bias in self._dense:
+                y = F.relu(F.linear(y, weight, bias))
+            logits = F.linear(y, *self._head)
+            if self._unseen is not None:
+                logits = logits.masked_fill(self._unseen, float("-inf"))
+            return torch.softmax(logits, dim=-1)[0].numpy()

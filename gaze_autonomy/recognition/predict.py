@@ -11,6 +11,7 @@ verb and target are empty and its numbers NaN.
 
 import csv
 import io
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +21,12 @@ from gaze_autonomy.errors import RecognitionError
 from gaze_autonomy.features.config import VERB_CLASSES
 from gaze_autonomy.features.dataset import TrialFeatures, windows
 from gaze_autonomy.io_atomic import write_text_atomic
-from gaze_autonomy.recognition.inference import MODE_FILTER_STEPS, marginals, mode_filter
+from gaze_autonomy.recognition.inference import (
+    MODE_FILTER_STEPS,
+    marginals,
+    mode_filter,
+    mode_filter_step,
+)
 from gaze_autonomy.recognition.training import TrainedRecogniser, load_run
 
 DEFAULT_MODEL_NAME = "recogniser"
@@ -85,6 +91,27 @@ def filtered_outputs(
         np.where(valid, target, -1),
         np.where(valid, confidence, np.nan),
     )
+
+
+def filtered_step(
+    verb_probs, target_probs, previous_verbs, previous_targets
+) -> tuple[int, int, int, int, float]:
+    """:func:`filtered_outputs` of one new step on floats and ints: (raw verb, raw target,
+    filtered verb, filtered target, confidence) of its marginals (V,), (K,), the raw classes
+    of the m steps before it (oldest first) given. The same rules as the last row of
+    :func:`filtered_outputs` over those m + 1 steps (tests/test_recognition_inference.py
+    holds them equal); the online recogniser keeps the raw classes in its state.
+    """
+    verb_probs, target_probs = list(map(float, verb_probs)), list(map(float, target_probs))
+    ok = all(math.isfinite(p) for p in verb_probs) and all(
+        math.isfinite(p) for p in target_probs)
+    # np.argmax: the first of equal maxima, as max() gives.
+    verb_raw = max(range(len(verb_probs)), key=verb_probs.__getitem__) if ok else -1
+    target_raw = max(range(len(target_probs)), key=target_probs.__getitem__) if ok else -1
+    verb, target = mode_filter_step(previous_verbs), mode_filter_step(previous_targets)
+    if not (ok and verb >= 0 and target >= 0):
+        return verb_raw, target_raw, -1, -1, math.nan
+    return verb_raw, target_raw, verb, target, min(verb_probs[verb], target_probs[target])
 
 
 def predict_trial(trained: TrainedRecogniser, trial: TrialFeatures) -> TrialPrediction:

@@ -2,11 +2,13 @@
 
 ``ActionPrimitiveRecogniser`` runs the trained network on each new window, takes the
 marginals (eqs. 4–5), and mode-filters the argmax verb and target slot over the previous
-m = 12 steps (eqs. 6–7) with :func:`predict.filtered_outputs`, the function the batch path
-(:func:`predict.predict_trial`) uses on whole recordings: the system keeps the last m + 1
-marginals in its state and takes that function's last row. A window with any NaN (too few
-valid samples, the first w steps) gives NaN probabilities and an invalid output — verb and
-target names "invalid", class -1, confidence NaN — never a guess.
+m = 12 steps (eqs. 6–7) with :func:`predict.filtered_step`, the one-step form of
+:func:`predict.filtered_outputs` that the batch path (:func:`predict.predict_trial`) uses on
+whole recordings (tested equal): the system keeps the last m raw verb and target classes in
+its state. The network runs through :class:`model.WindowProbabilities`, the one-window form
+of the batch path's ``Recogniser.probabilities`` (tested equal bit for bit). A window with
+any NaN (too few valid samples, the first w steps) gives NaN probabilities and an invalid
+output — verb and target names "invalid", class -1, confidence NaN — never a guess.
 
 Timing: it samples ``offset_s`` (default 3 ms) after each gaze sample, after the
 FeatureExtractor (2 ms). Its output after sample k is the prediction for step k + 1 (the
@@ -18,9 +20,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.features.config import VERB_CLASSES
-from gaze_autonomy.recognition.inference import MODE_FILTER_STEPS, marginals
-from gaze_autonomy.recognition.predict import filtered_outputs
-from gaze_autonomy.recognition.training import TrainedRecogniser
+from gaze_autonomy.recognition.inference import INVALID, MODE_FILTER_STEPS, marginals
+from gaze_autonomy.recognition.model import WindowProbabilities
+from gaze_autonomy.recognition.predict import filtered_step
+from gaze_autonomy.recognition.training import TrainedRecogniser, calibrate
 
 DEFAULT_RECOGNISER_OFFSET_S = 3e-3
 DEFAULT_PERIOD_S = 1.0 / 60.0
@@ -52,9 +55,10 @@ class ActionPrimitiveRecogniser(LeafSystem):
     predict_proba(calibrated=True)``; the card's ``class_prior``): what a trigger threshold
     needs. Off by default, the paper's output.
 
-    State: discrete ``pair`` (C), ``history`` ((m + 1) · (4 + K) marginals, oldest first),
-    ``verb`` (1), ``target`` (1), ``confidence`` (1); sampled every ``period_s`` from
-    ``offset_s`` on.
+    State: discrete ``pair`` (C), ``verb_probabilities`` (4), ``target_probabilities`` (K),
+    ``raw`` (2 m: the last m steps' argmax verb classes, then their target classes, oldest
+    first, -1 invalid), ``verb`` (1), ``target`` (1), ``confidence`` (1); sampled every
+    ``period_s`` from ``offset_s`` on.
     """
 
     def __init__(
@@ -69,7 +73,6 @@ class ActionPrimitiveRecogniser(LeafSystem):
         super().__init__()
         if calibrated:
             trained.require_prior()  # a clear error now, not at the first sample
-        self._calibrated = calibrated
         if threads is not None:
             import torch
 
@@ -77,32 +80,28 @@ class ActionPrimitiveRecogniser(LeafSystem):
             # machine far more); this sets torch's process-wide intra-op thread count.
             torch.set_num_threads(threads)
         config = trained.feature_config
-        self._trained = trained
+        self._prior = trained.class_prior if calibrated else None
+        self._network = WindowProbabilities(trained.model)
         self._m = m
-        self._shape = (1, config.window_steps, config.n_features)
+        window_size = config.window_steps * config.n_features
         self._n_verbs = len(VERB_CLASSES)
         self._n_targets = len(config.target_names)
         self._support_slot = config.n_target_slots
         n_classes = len(config.class_names)
-        self._n_classes = n_classes
-        width = self._n_verbs + self._n_targets
+        self._nan_pair = np.full(n_classes, np.nan)
 
-        self._window = self.DeclareVectorInputPort("window", int(np.prod(self._shape)))
+        self._window = self.DeclareVectorInputPort("window", window_size)
         self._order = self.DeclareAbstractInputPort("object_order", AbstractValue.Make(tuple()))
         self._pair = self.DeclareDiscreteState(np.full(n_classes, np.nan))
-        self._history = self.DeclareDiscreteState(np.full((m + 1) * width, np.nan))
+        self._verb_p = self.DeclareDiscreteState(np.full(self._n_verbs, np.nan))
+        self._target_p = self.DeclareDiscreteState(np.full(self._n_targets, np.nan))
+        self._raw = self.DeclareDiscreteState(np.full(2 * m, float(INVALID)))
         self._verb = self.DeclareDiscreteState(np.array([-1.0]))
         self._target = self.DeclareDiscreteState(np.array([-1.0]))
         self._confidence = self.DeclareDiscreteState(np.array([np.nan]))
         self.DeclareStateOutputPort("pair_probabilities", self._pair)
-        self.DeclareVectorOutputPort(
-            "verb_probabilities", self._n_verbs, self._calc_verb_probs,
-            prerequisites_of_calc={self.discrete_state_ticket(self._history)},
-        )
-        self.DeclareVectorOutputPort(
-            "target_probabilities", self._n_targets, self._calc_target_probs,
-            prerequisites_of_calc={self.discrete_state_ticket(self._history)},
-        )
+        self.DeclareStateOutputPort("verb_probabilities", self._verb_p)
+        self.DeclareStateOutputPort("target_probabilities", self._target_p)
         self.DeclareStateOutputPort("verb", self._verb)
         self.DeclareStateOutputPort("target", self._target)
         self.DeclareStateOutputPort("confidence", self._confidence)
@@ -118,28 +117,28 @@ class ActionPrimitiveRecogniser(LeafSystem):
         )
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, offset_s, self._sample)
 
-    def _probabilities(self, window: np.ndarray) -> np.ndarray:
-        return self._trained.predict_proba(window.reshape(self._shape),
-                                           calibrated=self._calibrated)[0]
-
     def _sample(self, context, discrete_state) -> None:
         window = self._window.Eval(context)
         if np.isfinite(window).all():
-            pair = self._probabilities(window).astype(float)
+            # TrainedRecogniser.predict_proba of this one window (float32, then float64).
+            pair = self._network(window.astype(np.float32))
+            if self._prior is not None:
+                pair = calibrate(pair, self._prior)
+            pair = pair.astype(float)
         else:
-            pair = np.full(self._n_classes, np.nan)
+            pair = self._nan_pair
         verb_p, target_p = marginals(pair, self._n_verbs)
-        width = self._n_verbs + self._n_targets
-        history = context.get_discrete_state(self._history).get_value().reshape(-1, width)
-        history = np.concatenate([history[1:], np.concatenate([verb_p, target_p])[None]])
-        _, _, verb, target, confidence = filtered_outputs(
-            history[:, : self._n_verbs], history[:, self._n_verbs :], self._m
-        )
+        m = self._m
+        raw = context.get_discrete_state(self._raw).get_value().astype(int).tolist()
+        verb_raw, target_raw, verb, target, confidence = filtered_step(
+            verb_p, target_p, raw[:m], raw[m:])
         discrete_state.set_value(self._pair, pair)
-        discrete_state.set_value(self._history, history.ravel())
-        discrete_state.set_value(self._verb, [float(verb[-1])])
-        discrete_state.set_value(self._target, [float(target[-1])])
-        discrete_state.set_value(self._confidence, [float(confidence[-1])])
+        discrete_state.set_value(self._verb_p, verb_p)
+        discrete_state.set_value(self._target_p, target_p)
+        discrete_state.set_value(self._raw, raw[1:m] + [verb_raw] + raw[m + 1:] + [target_raw])
+        discrete_state.set_value(self._verb, [float(verb)])
+        discrete_state.set_value(self._target, [float(target)])
+        discrete_state.set_value(self._confidence, [float(confidence)])
 
     def _calc_verb_name(self, context, output) -> None:
         verb = int(context.get_discrete_state(self._verb).get_value()[0])
@@ -152,13 +151,3 @@ class ActionPrimitiveRecogniser(LeafSystem):
             return
         order = self._order.Eval(context)
         output.set_value(order[-1] if target == self._support_slot else order[target])
-
-    def _last_marginals(self, context) -> np.ndarray:
-        width = self._n_verbs + self._n_targets
-        return context.get_discrete_state(self._history).get_value().reshape(-1, width)[-1]
-
-    def _calc_verb_probs(self, context, output) -> None:
-        output.SetFromVector(self._last_marginals(context)[: self._n_verbs])
-
-    def _calc_target_probs(self, context, output) -> None:
-        output.SetFromVector(self._last_marginals(context)[self._n_verbs :])
