@@ -9,6 +9,7 @@ from gaze_autonomy.errors import GazeError
 from gaze_autonomy.features.indexing import (
     WINDOW_STEPS,
     object_order,
+    object_order_floats,
     object_ranks,
     rolling_object_order,
     target_classes,
@@ -98,3 +99,13 @@ def test_shape_errors_name_the_arrays():
         rolling_object_order(np.zeros(3, int), np.zeros((2, 4)))
     with pytest.raises(GazeError, match="counts"):
         object_order(np.zeros(4), np.zeros(3))
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 6), st.integers(0, 2**32 - 1))
+def test_the_one_step_order_is_the_vectorised_one(n, seed):
+    rng = np.random.default_rng(seed)
+    # Few distinct counts and angles (ties on both), NaN and -0.0 among the angles.
+    counts = rng.integers(0, 3, size=n)
+    goa = rng.choice([0.1, 0.2, 0.0, -0.0, np.nan, np.inf], size=n)
+    assert object_order_floats(counts.tolist(), goa.tolist()) == object_order(counts, goa).tolist()

@@ -8,6 +8,7 @@ from gaze_autonomy.features.config import FeatureConfig, parse_features
 from gaze_autonomy.features.indexing import rolling_object_order
 from gaze_autonomy.features.windows import (
     GOA_UNKNOWN_RAD,
+    fill_step,
     gather_windows,
     slot_columns,
     step_channels,
@@ -46,6 +47,28 @@ def test_channels_hold_one_hots_and_fill_invalid_samples():
     np.testing.assert_array_equal(c[4, :, 4], [0, 0, 0, 0])  # GOAS 0 when unknown
     np.testing.assert_array_equal(c[:, 3, :3], 0)  # the absent column is never anything
     assert (c[:, 3, 3] == np.float32(GOA_UNKNOWN_RAD)).all()
+
+
+# The batch's nan_to_num turns ±inf into ±max float64, which overflows float32 (to ±inf).
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")
+def test_one_step_at_a_time_gives_the_batch_channels():
+    rng = np.random.default_rng(0)
+    T, n = 200, 3
+    go = rng.integers(-1, n + 2, size=T)  # -1 none, n the table, n + 1 beyond every column
+    goa = rng.uniform(0, 3, size=(T, n + 1))
+    goa[rng.random((T, n + 1)) < 0.2] = np.nan
+    goas = rng.normal(0, 2, size=(T, n + 1))
+    goas[rng.random((T, n + 1)) < 0.2] = np.nan
+    goas[7, 0], goas[9, 1] = np.inf, -np.inf
+    hands = rng.integers(-1, n, size=(T, 2))
+    batch = step_channels(go, goa, goas, hands)
+    previous = np.full(n + 1, GOA_UNKNOWN_RAD)
+    for t in range(T):
+        row = fill_step(int(go[t]), goa[t], goas[t], (int(hands[t, 0]), int(hands[t, 1])),
+                        previous)
+        np.testing.assert_array_equal(row, batch[t])
+        assert row.dtype == np.float32
+        previous = row[: n + 1, 3].astype(float)
 
 
 def test_window_is_rebuilt_in_the_order_of_its_own_step():

@@ -14,6 +14,8 @@ still tied keep their list order. Everything is vectorised over steps (T) and wo
 single step as well.
 """
 
+import math
+
 import numpy as np
 
 from gaze_autonomy.errors import GazeError
@@ -34,6 +36,14 @@ def object_order(counts: np.ndarray, goa_rad: np.ndarray) -> np.ndarray:
     position = np.broadcast_to(np.arange(counts.shape[-1]), counts.shape)
     # np.lexsort sorts by the last key first: frequency (descending), GOA, list position.
     return np.lexsort((position, np.where(np.isnan(goa), np.inf, goa), -counts), axis=-1)
+
+
+def object_order_floats(counts, goa_rad) -> list[int]:
+    """:func:`object_order` of one step on plain numbers (n counts, n GOA): the same keys in
+    the same precedence, for the online step (tests/test_features_indexing.py holds the two
+    equal)."""
+    goa = [math.inf if g != g else g for g in goa_rad]  # NaN last
+    return sorted(range(len(counts)), key=lambda j: (-counts[j], goa[j]))
 
 
 def object_ranks(order: np.ndarray) -> np.ndarray:

@@ -3,10 +3,12 @@
 ``FeatureExtractor`` keeps the last w steps' channels, gaze objects and validity in discrete
 state. At sample k it appends sample k's channels (:func:`windows.fill_step`), ranks the
 objects by frequency in GOS(t_{k+1}) = GO(t_{k-w+1}) … GO(t_k), ties to the smaller GOA of
-t_k (:func:`indexing.object_order`), and outputs the window t_{k-w+1} … t_k in that order
-(:func:`windows.window_from_rows`): the input W(t_{k+1}) of the paper's prediction for the
-next step, the batch path's window of step k + 1. Stepped over a recording it gives the
-batch windows (:mod:`gaze_autonomy.features.dataset`) exactly.
+t_k (:func:`indexing.object_order_floats`, the one-step form of the batch path's
+:func:`indexing.object_order`), and outputs the window t_{k-w+1} … t_k in that order (the
+gather of :func:`windows.window_from_rows`, on rows kept channel-major so that it is one
+index on the last axis): the input W(t_{k+1}) of the paper's prediction for the next step,
+the batch path's window of step k + 1. Stepped over a recording it gives the batch windows
+(:mod:`gaze_autonomy.features.dataset`) exactly.
 
 Timing: it samples ``offset_s`` (default 2 ms) after each gaze sample, after the
 GazeObjectSensor (1 ms) has this sample's gaze object, GOA and GOAS (the reason is the
@@ -18,15 +20,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.errors import GazeError, allowed
-from gaze_autonomy.features.config import FeatureConfig
-from gaze_autonomy.features.indexing import object_order
-from gaze_autonomy.features.windows import (
-    GOA_UNKNOWN_RAD,
-    N_CHANNELS,
-    fill_step,
-    slot_columns,
-    window_from_rows,
-)
+from gaze_autonomy.features.config import CHANNELS, FeatureConfig
+from gaze_autonomy.features.indexing import object_order_floats
+from gaze_autonomy.features.windows import GOA_UNKNOWN_RAD, N_CHANNELS, fill_step, slot_columns
 
 DEFAULT_EXTRACTOR_OFFSET_S = 2e-3
 DEFAULT_PERIOD_S = 1.0 / 60.0
@@ -51,9 +47,10 @@ class FeatureExtractor(LeafSystem):
         object_order (abstract tuple[str, ...]): the object of each slot, Object 1 … n then
             the support surface ('' for an absent slot).
 
-    State: discrete groups ``rows`` (w · (n + 2) · 5), ``gaze_objects`` (w), ``sample_valid``
-    (w), ``last_goa`` (n + 1), ``count`` (1), ``window`` (w · F), ``window_valid`` (1),
-    ``slots`` (n_feature_objects + 1); sampled every ``period_s`` from ``offset_s`` on.
+    State: discrete groups ``rows`` (w · 5 · (n + 2): each step's channels, channel-major),
+    ``gaze_objects`` (w), ``sample_valid`` (w), ``last_goa`` (n + 1), ``count`` (1),
+    ``window`` (w · F), ``window_valid`` (1), ``slots`` (n_feature_objects + 1); sampled every
+    ``period_s`` from ``offset_s`` on.
     """
 
     def __init__(
@@ -87,8 +84,11 @@ class FeatureExtractor(LeafSystem):
         self._columns = np.array([sensor_columns.index(name) for name in objects]
                                  + [len(sensor_columns) - 1])
         self._names = (*objects, support, "")
-        self._rows_shape = (w, n + 2, N_CHANNELS)
-        self._window_rows = np.arange(w)[None, :]
+        self._rows_shape = (w, N_CHANNELS, n + 2)
+        # The window's (channel, slot) gather from the rows, feature-major like the batch's.
+        self._channels = np.array([CHANNELS.index(c) for c in config.channels])[:, None]
+        self._nan_columns = np.full(n + 1, np.nan)
+        self._nan_window = np.full(w * config.n_features, np.nan)
 
         m1 = len(sensor_columns)
         self._index = self.DeclareVectorInputPort("gaze_object_index", 1)
@@ -123,30 +123,26 @@ class FeatureExtractor(LeafSystem):
         state = context.get_discrete_state()
         n, w, config = self._n, self._w, self._config
         valid = self._valid_in.Eval(context)[0] > 0.5
-        index = int(self._index.Eval(context)[0]) if valid else -1
-        go_code = int(self._to_code[index])
-        goa = self._goa.Eval(context)[self._columns]
-        goas = self._goas.Eval(context)[self._columns]
-        if not valid:
-            goa = np.full(n + 1, np.nan)
-            goas = np.full(n + 1, np.nan)
+        if valid:
+            go_code = int(self._to_code[int(self._index.Eval(context)[0])])
+            goa = self._goa.Eval(context)[self._columns]
+            goas = self._goas.Eval(context)[self._columns]
+        else:
+            go_code, goa, goas = -1, self._nan_columns, self._nan_columns
         hands = self._hands.Eval(context) if self._hands.HasValue(context) else (-1.0, -1.0)
         row = fill_step(go_code, goa, goas, (int(hands[0]), int(hands[1])),
                         state.get_value(self._last_goa))
         rows = state.get_value(self._rows).reshape(self._rows_shape)
-        rows = np.concatenate([rows[1:], row[None].astype(float)])  # oldest … t_k
-        gos = np.concatenate([state.get_value(self._gos)[1:], [go_code]])
-        sample_valid = np.concatenate([state.get_value(self._sample_valid)[1:], [float(valid)]])
+        rows = np.concatenate([rows[1:], row.T[None]])  # oldest … t_k
+        gos = state.get_value(self._gos).tolist()[1:] + [go_code]
+        sample_valid = state.get_value(self._sample_valid).tolist()[1:] + [float(valid)]
         count = state.get_value(self._count)[0] + 1
-        counts = (gos[:, None] == np.arange(n)[None, :]).sum(axis=0)
-        order = object_order(counts, goa[:n])
-        slots = slot_columns(order, config.n_feature_objects)
-        window_ok = count >= w and sample_valid.sum() >= config.min_valid_fraction * w
-        if window_ok:
-            x = window_from_rows(rows.astype(np.float32), self._window_rows, slots[None], config)
-            window = x.ravel()
-        else:
-            window = np.full(w * config.n_features, np.nan)
+        order = object_order_floats([gos.count(j) for j in range(n)], goa[:n].tolist())
+        slots = slot_columns(np.array(order), config.n_feature_objects)
+        window_ok = count >= w and sum(sample_valid) >= config.min_valid_fraction * w
+        # windows.window_from_rows of the rows t_{k-w+1} … t_k and these slots; the rows hold
+        # float32 values, as the batch's channels.
+        window = rows[:, self._channels, slots].ravel() if window_ok else self._nan_window
         discrete_state.set_value(self._rows, rows.ravel())
         discrete_state.set_value(self._gos, gos)
         discrete_state.set_value(self._sample_valid, sample_valid)

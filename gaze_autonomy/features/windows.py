@@ -70,17 +70,21 @@ def fill_step(
     hand_codes: tuple[int, int],
     previous_goa_rad: np.ndarray,
 ) -> np.ndarray:
-    """One step's (n + 2, 5) channels; ``previous_goa_rad`` (n + 1) the last step's filled GOA."""
+    """One step's (n + 2, 5) channels; ``previous_goa_rad`` (n + 1) the last step's filled GOA.
+
+    ``go_code`` and ``hand_codes`` are ints (a code outside 0..n + 1 sets no column).
+    """
     goa_rad = np.asarray(goa_rad, dtype=float)
+    goas_rad_s = np.asarray(goas_rad_s, dtype=float)
     columns = len(goa_rad)
-    col = np.arange(columns + 1)
     out = np.zeros((columns + 1, N_CHANNELS), dtype=np.float32)
-    out[:, 0] = go_code == col
-    out[:, 1] = hand_codes[0] == col
-    out[:, 2] = hand_codes[1] == col
+    for channel, code in enumerate((go_code, hand_codes[0], hand_codes[1])):
+        if 0 <= code <= columns:
+            out[code, channel] = 1.0
     out[:columns, 3] = np.where(np.isfinite(goa_rad), goa_rad, previous_goa_rad)
     out[columns, 3] = GOA_UNKNOWN_RAD
-    out[:columns, 4] = np.nan_to_num(np.asarray(goas_rad_s, dtype=float), nan=0.0)
+    # step_channels' nan_to_num in float32: NaN → 0 (±inf, ±max float64 there, are ±inf here).
+    out[:columns, 4] = np.where(np.isnan(goas_rad_s), 0.0, goas_rad_s)
     return out
 
 
