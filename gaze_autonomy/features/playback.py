@@ -36,33 +36,39 @@ class RecordingPlayback(LeafSystem):
         super().__init__()
         g = recording.gaze
         self._rate = float(recording.meta.gaze_rate_hz)
-        self._uv, self._conf = np.asarray(g.uv_px), np.asarray(g.confidence)
         self._n = len(g.t_s)
         p, R, ok = body_poses_at(recording, HEAD_BODY, g.t_s, max_pose_gap_s)
-        self._head = [self._pose(p[k], R[k]) for k in range(self._n)]
         indices = [int(plant.GetBodyByName(name).index()) for name in objects]
         poses = [body_poses_at(recording, name, g.t_s, max_pose_gap_s) for name in objects]
-        self._ok = ok & np.all([o[2] for o in poses], axis=0) if poses else ok
+        ok = ok & np.all([o[2] for o in poses], axis=0) if poses else ok
+        # Every output of every sample built here: a step copies them (AbstractValue.SetFrom
+        # of a C++ value; no list of RigidTransforms converted per step).
+        self._uv = np.asarray(g.uv_px, dtype=float)
+        self._conf = np.asarray(g.confidence, dtype=float).reshape(-1, 1)
+        self._ok = ok.astype(float).reshape(-1, 1)
+        self._head = [AbstractValue.Make(self._pose(p[k], R[k])) for k in range(self._n)]
         identity = [RigidTransform() for _ in range(plant.num_bodies())]
         self._bodies = []
         for k in range(self._n):
             frame = list(identity)
             for index, (p_O, R_O, _) in zip(indices, poses, strict=True):
                 frame[index] = self._pose(p_O[k], R_O[k])
-            self._bodies.append(frame)
+            value = plant.get_body_poses_output_port().Allocate()
+            value.set_value(frame)
+            self._bodies.append(value)
         self._hands = np.asarray(hand_codes, dtype=float)
         self.DeclareVectorOutputPort(
             "gaze_pixel", 2, lambda c, o: o.SetFromVector(self._uv[self._k(c)]))
         self.DeclareVectorOutputPort(
-            "gaze_confidence", 1, lambda c, o: o.SetFromVector([self._conf[self._k(c)]]))
+            "gaze_confidence", 1, lambda c, o: o.SetFromVector(self._conf[self._k(c)]))
         self.DeclareVectorOutputPort(
-            "gaze_valid", 1, lambda c, o: o.SetFromVector([float(self._ok[self._k(c)])]))
+            "gaze_valid", 1, lambda c, o: o.SetFromVector(self._ok[self._k(c)]))
         self.DeclareAbstractOutputPort(
             "head_pose", lambda: AbstractValue.Make(RigidTransform()),
-            lambda c, o: o.set_value(self._head[self._k(c)]))
+            lambda c, o: o.SetFrom(self._head[self._k(c)]))
         self.DeclareAbstractOutputPort(
             "body_poses", lambda: plant.get_body_poses_output_port().Allocate(),
-            lambda c, o: o.set_value(self._bodies[self._k(c)]))
+            lambda c, o: o.SetFrom(self._bodies[self._k(c)]))
         self.DeclareVectorOutputPort(
             "hand_objects", 2, lambda c, o: o.SetFromVector(self._hands[self._k(c)]))
 

@@ -116,9 +116,10 @@ class GazeObjectSensor(LeafSystem):
         hit_point (3): world point where the ray meets the gaze object (m); NaN when none.
         gaze_valid (1): 1 when this sample's ray was valid.
 
-    State: a discrete group per output, plus the GOAS history (times, GOA, run length),
-    sampled every ``period_s`` from ``offset_s`` on. The support surface is the targets'
-    static plane; object poses come from ``body_poses`` at the bodies named like the objects.
+    State: a discrete group per output, plus the GOAS history in one group (W times,
+    W × (n + 1) GOA, the run length), sampled every ``period_s`` from ``offset_s`` on. The
+    support surface is the targets' static plane; object poses come from ``body_poses`` at the
+    bodies named like the objects.
     """
 
     def __init__(
@@ -152,9 +153,8 @@ class GazeObjectSensor(LeafSystem):
         self._goas = self.DeclareDiscreteState(np.full(columns, np.nan))
         self._hit = self.DeclareDiscreteState(np.full(3, np.nan))
         self._valid = self.DeclareDiscreteState(np.zeros(1))
-        self._history_t = self.DeclareDiscreteState(np.zeros(window))
-        self._history_goa = self.DeclareDiscreteState(np.zeros(window * columns))
-        self._history_count = self.DeclareDiscreteState(np.zeros(1))
+        self._window = window
+        self._history = self.DeclareDiscreteState(np.zeros(window + window * columns + 1))
         for name, index in (
             ("gaze_object", self._one_hot),
             ("gaze_object_index", self._index),
@@ -174,7 +174,6 @@ class GazeObjectSensor(LeafSystem):
         return int(plant.GetBodyByName(name).index())
 
     def _sample(self, context, discrete_state) -> None:
-        state = context.get_discrete_state()
         columns = self._columns
         ray = self._ray.Eval(context)
         valid = self._ray_valid.Eval(context)[0] > 0.5 and vec3.all_finite(ray.tolist())
@@ -197,11 +196,13 @@ class GazeObjectSensor(LeafSystem):
             hit = np.full(3, np.nan)
             goa = np.full(columns, np.nan)
         t_s = context.get_time() - self._offset_s
+        history = context.get_discrete_state(self._history).get_value()
+        W = self._window
         # goas_update reads the history without changing it, so the state needs no copy.
         history_t, history_goa, count, goas = goas_update(
-            state.get_value(self._history_t),
-            state.get_value(self._history_goa).reshape(-1, columns),
-            int(state.get_value(self._history_count)[0]),
+            history[:W],
+            history[W:-1].reshape(W, columns),
+            int(history[-1]),
             t_s,
             goa,
             valid,
@@ -213,6 +214,5 @@ class GazeObjectSensor(LeafSystem):
         discrete_state.set_value(self._goas, goas)
         discrete_state.set_value(self._hit, hit)
         discrete_state.set_value(self._valid, [float(valid)])
-        discrete_state.set_value(self._history_t, history_t)
-        discrete_state.set_value(self._history_goa, history_goa.ravel())
-        discrete_state.set_value(self._history_count, [float(count)])
+        discrete_state.set_value(
+            self._history, np.concatenate([history_t, history_goa.ravel(), [float(count)]]))
