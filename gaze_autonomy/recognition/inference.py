@@ -71,9 +71,10 @@ def mode_filter(pred: np.ndarray, m: int = MODE_FILTER_STEPS) -> np.ndarray:
 
 def mode_filter_step(previous) -> int:
     """:func:`mode_filter` of the step after ``previous`` (its m predictions, oldest first):
-    the same counting and tie rule on plain ints, for the online step, where the vectorised
-    filter over m + 1 steps costs ~100 µs for one row (tests/test_recognition_inference.py
-    holds the two equal)."""
+    the same counting and tie rule on plain ints, for the online step (tests/
+    test_recognition_inference.py holds the two equal). On this 2-core machine at load 8,
+    warm: ``predict.filtered_outputs`` over m + 1 = 13 steps 81 µs, ``predict.filtered_step``
+    (two of these) 10 µs."""
     counts: dict[int, int] = {}
     last: dict[int, int] = {}
     for j, c in enumerate(previous):
