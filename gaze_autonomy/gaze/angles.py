@@ -75,14 +75,22 @@ def gaze_object_angles(
 
 
 def _one_ray_angles(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> np.ndarray:
-    """:func:`gaze_object_angles` of one ray on floats, operation for operation (the final
-    arctan2 on the same numpy call, whose SIMD kernel differs from ``math.atan2`` in the
-    last bit), so the same numbers (tests/test_gaze_geometry.py checks it bit for bit). In
-    the sensor's update it saves 11–93 % of the step (gaze/README.md, "Speed")."""
-    ox, oy, oz = origin_W[0].tolist()
-    d = dx, dy, dz = dir_W[0].tolist()
+    """:func:`gaze_object_angles` of one ray, (1, n + 1): :func:`one_ray_angles_floats`."""
+    return one_ray_angles_floats(targets, origin_W[0].tolist(), dir_W[0].tolist(),
+                                 p_WO[0].tolist(), R_WO[0].tolist())[None]
+
+
+def one_ray_angles_floats(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> np.ndarray:
+    """:func:`gaze_object_angles` of one ray, (n + 1,), from plain floats (origin, unit
+    direction: 3 each; K object positions, lists of 3, and rotations, nested 3 × 3 lists),
+    operation for operation (the final arctan2 on the same numpy call, whose SIMD kernel
+    differs from ``math.atan2`` in the last bit), so the same numbers
+    (tests/test_gaze_geometry.py checks it bit for bit). In the sensor's update it saves
+    11–93 % of the step (gaze/README.md, "Speed")."""
+    ox, oy, oz = origin_W
+    d = dx, dy, dz = dir_W
     y, x = [], []
-    for p, R, com in zip(p_WO[0].tolist(), R_WO[0].tolist(), targets.com_O_floats, strict=True):
+    for p, R, com in zip(p_WO, R_WO, targets.com_O_floats, strict=True):
         c = vec3.rotate_floats(R, com)
         v = (p[0] + c[0] - ox, p[1] + c[1] - oy, p[2] + c[2] - oz)
         dv = vec3.dot_floats(v, d)
@@ -90,7 +98,7 @@ def _one_ray_angles(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> np.nda
         x.append(dv)
     y.append(math.sqrt(dx * dx + dy * dy))
     x.append(-dz if oz >= targets.support.height_m else dz)
-    return np.arctan2([y], [x])
+    return np.arctan2(y, x)
 
 
 def _window_slope(tau_s: np.ndarray, goa: np.ndarray, mask: np.ndarray) -> np.ndarray:

@@ -1,12 +1,13 @@
 """Do the one-sample float copies pay? The gaze systems timed with each copy swapped for its
 batch function: ``python -m gaze_autonomy.gaze.copies_bench [STEPS] [--cpu]``.
 
-The online step calls the batch functions with one sample, and four of them hand it to a
-float copy of the same arithmetic (``rays._one_world_gaze_ray`` with
-``camera.pixel_to_ray_floats``, ``raycast._cast_one_ray``, ``angles._one_ray_angles``,
-``angles._window_slope_floats``). Here each copy in turn is replaced, for the length of one
-timing, by a call of its batch function on the sample doubled (two rows: the batch path),
-and :func:`gaze_autonomy.gaze.bench._step_times_us` times the systems' updates. Rounds are
+The online step computes one sample with float copies of the batch functions' arithmetic
+(``rays.world_gaze_ray_floats`` with ``camera.pixel_to_ray_floats``,
+``raycast.cast_one_ray_floats``, ``angles.one_ray_angles_floats``,
+``angles._window_slope_floats``; the systems call the first three directly, the batch
+functions' one-row paths call them too). Here each copy in turn is replaced, for the length
+of one timing, by a call of its batch function on the sample doubled (two rows: the batch
+path), and :func:`gaze_autonomy.gaze.bench._step_times_us` times the systems' updates. Rounds are
 interleaved; the p50 of each variant is printed, best and median of the rounds. ``--cpu``
 times thread CPU instead of wall time (steadier on a shared machine). A measurement tool,
 not imported by the package.
@@ -28,21 +29,21 @@ def _two(a):
     return np.concatenate([a, a], axis=0)
 
 
-def _batch_rays(uv, conf, cam, head_T_camera, p, R, min_confidence, valid_in):
-    o, d, v = rays.world_gaze_rays(
-        _two(uv), _two(conf), cam, head_T_camera, _two(p), _two(R), min_confidence,
-        None if valid_in is None else _two(valid_in),
+def _batch_rays(u, v, conf, cam, head_T_camera, p, R, min_confidence, valid_in):
+    o, d, ok = rays.world_gaze_rays(
+        np.array([[u, v], [u, v]]), np.array([conf, conf]), cam, head_T_camera,
+        np.array([p, p]), np.array([R, R]), min_confidence, np.array([valid_in, valid_in]),
     )
-    return o[:1], d[:1], v[:1]
+    return tuple(o[0].tolist()), tuple(d[0].tolist()), bool(ok[0])
 
 
 def _batch_cast(targets, o, d, p, R):
-    hits = raycast.cast_rays(targets, _two(o), _two(d), _two(p), _two(R))
-    return raycast.RayHits(hits.index[:1], hits.distance_m[:1], hits.p_W_m[:1])
+    hits = raycast.cast_rays(targets, _two([o]), _two([d]), _two([p]), _two([R]))
+    return int(hits.index[0]), float(hits.distance_m[0]), tuple(hits.p_W_m[0].tolist())
 
 
 def _batch_angles(targets, o, d, p, R):
-    return angles.gaze_object_angles(targets, _two(o), _two(d), _two(p), _two(R))[:1]
+    return angles.gaze_object_angles(targets, _two([o]), _two([d]), _two([p]), _two([R]))[0]
 
 
 def _batch_slope(tau, goa, mask):
@@ -55,10 +56,10 @@ def _batch_pixel(u, v, cam):
 
 # name -> (module, attribute, its batch stand-in)
 COPIES = {
-    "rays": (rays, "_one_world_gaze_ray", _batch_rays),
+    "rays": (rays, "world_gaze_ray_floats", _batch_rays),
     "pixel": (rays, "pixel_to_ray_floats", _batch_pixel),
-    "cast": (raycast, "_cast_one_ray", _batch_cast),
-    "angles": (angles, "_one_ray_angles", _batch_angles),
+    "cast": (raycast, "cast_one_ray_floats", _batch_cast),
+    "angles": (angles, "one_ray_angles_floats", _batch_angles),
     "slope": (angles, "_window_slope_floats", _batch_slope),
 }
 VARIANTS = {

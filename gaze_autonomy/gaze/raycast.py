@@ -159,16 +159,24 @@ def _divide(a: float, b: float) -> float:
 
 
 def _cast_one_ray(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> RayHits:
-    """:func:`cast_rays` of one ray, on plain floats: each vectorised operation above done in
-    the same order, so the same numbers (tests/test_gaze_geometry.py checks it bit for bit).
+    """:func:`cast_rays` of one ray, on plain floats (:func:`cast_one_ray_floats`)."""
+    index, best_t, p_W = cast_one_ray_floats(
+        targets, origin_W[0].tolist(), dir_W[0].tolist(), p_WO[0].tolist(), R_WO[0].tolist())
+    return RayHits(index=np.array([index]), distance_m=np.array([best_t]), p_W_m=np.array([p_W]))
+
+
+def cast_one_ray_floats(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO):
+    """:func:`cast_rays` of one ray on plain floats: (index, distance, world point) of its
+    first hit from origin (3 floats), unit direction (3), and the objects' positions (K lists
+    of 3) and rotations (K nested 3 × 3 lists). Each vectorised operation of the batch is done
+    in the same order, so the same numbers (tests/test_gaze_geometry.py checks it bit for bit).
 
     Objects whose bounding sphere the ray line misses, or meets only behind the eye or past
     the support's hit, are skipped before their frame change: such a ray cannot enter the
     box inside the sphere, so the candidates are those of the box test.
     """
-    o, d = origin_W[0].tolist(), dir_W[0].tolist()
-    ox, oy, oz = o
-    dx, dy, dz = d
+    ox, oy, oz = origin_W
+    dx, dy, dz = dir_W
     # _support_distance
     best_t = math.inf
     t = _divide(targets.support.height_m - oz, dz)
@@ -188,7 +196,7 @@ def _cast_one_ray(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> RayHits:
     prune = length > 0.0
     candidates = []
     for k, (p, R, r, lo, hi) in enumerate(
-        zip(p_WO[0].tolist(), R_WO[0].tolist(), targets.bounding_radius_m,
+        zip(p_WO, R_WO, targets.bounding_radius_m,
             targets.aabb_min_O_floats, targets.aabb_max_O_floats, strict=True)
     ):
         if prune:
@@ -242,10 +250,8 @@ def _cast_one_ray(targets: GazeTargets, origin_W, dir_W, p_WO, R_WO) -> RayHits:
         if t_nearest < best_t:
             best_t, index = t_nearest, nearest
     if best_t < math.inf:
-        p_W = [[ox + best_t * dx, oy + best_t * dy, oz + best_t * dz]]
-    else:
-        p_W = [[math.nan] * 3]
-    return RayHits(index=np.array([index]), distance_m=np.array([best_t]), p_W_m=np.array(p_W))
+        return index, best_t, (ox + best_t * dx, oy + best_t * dy, oz + best_t * dz)
+    return index, best_t, (math.nan, math.nan, math.nan)
 
 
 def _cone_directions(dir_W: np.ndarray, cone_rad: float) -> np.ndarray:

@@ -8,6 +8,7 @@ scene-camera pixel, so the camera is where the gaze ray emanates ("the eye" of t
 """
 
 import functools
+import math
 
 import numpy as np
 
@@ -81,22 +82,32 @@ def world_gaze_rays(
 
 def _one_world_gaze_ray(uv_px, confidence, cam, head_T_camera, p_WH, R_WH, min_confidence,
                         valid_in):
-    """:func:`world_gaze_rays` of one sample on floats, operation for operation, so the same
-    numbers (tests/test_gaze_geometry.py checks it bit for bit)."""
+    """:func:`world_gaze_rays` of one sample on floats (:func:`world_gaze_ray_floats`)."""
     u, v = uv_px[0].tolist()
+    p_WC, d_W, valid = world_gaze_ray_floats(
+        u, v, float(confidence[0]), cam, head_T_camera, p_WH.reshape(3).tolist(),
+        R_WH.reshape(3, 3).tolist(), min_confidence, valid_in is None or bool(valid_in[0]))
+    return np.array([p_WC]), np.array([d_W]), np.array([valid])
+
+
+def world_gaze_ray_floats(u: float, v: float, confidence: float, cam: CameraIntrinsics,
+                          head_T_camera: PoseXyzQuat, p_WH: list, R_WH: list,
+                          min_confidence: float = DEFAULT_MIN_CONFIDENCE, valid_in: bool = True):
+    """:func:`world_gaze_rays` of one sample on plain floats: (p_WC, d_W, valid), NaN triples
+    when invalid, from the pixel, the confidence, the head position (3 floats) and rotation
+    (nested 3 × 3 list). Operation for operation the batch's, so the same numbers
+    (tests/test_gaze_geometry.py checks it bit for bit)."""
     R_HC, p_HC = _camera_in_head_floats(head_T_camera)
-    R = R_WH.reshape(3, 3).tolist()
     d_H = vec3.rotate_floats(R_HC, pixel_to_ray_floats(u, v, cam))
-    d_W = vec3.rotate_floats(R, d_H)
-    p = p_WH.reshape(3).tolist()
-    r = vec3.rotate_floats(R, p_HC)
-    p_WC = (p[0] + r[0], p[1] + r[1], p[2] + r[2])
+    d_W = vec3.rotate_floats(R_WH, d_H)
+    r = vec3.rotate_floats(R_WH, p_HC)
+    p_WC = (p_WH[0] + r[0], p_WH[1] + r[1], p_WH[2] + r[2])
     valid = (
         pixel_in_image_floats(u, v, cam)
-        and float(confidence[0]) >= min_confidence
+        and confidence >= min_confidence
         and vec3.all_finite((d_W[0] + p_WC[0], d_W[1] + p_WC[1], d_W[2] + p_WC[2]))
-        and (valid_in is None or bool(valid_in[0]))
+        and valid_in
     )
     if not valid:
-        return np.full((1, 3), np.nan), np.full((1, 3), np.nan), np.zeros(1, dtype=bool)
-    return np.array([p_WC]), np.array([d_W]), np.ones(1, dtype=bool)
+        return (math.nan,) * 3, (math.nan,) * 3, False
+    return p_WC, d_W, True

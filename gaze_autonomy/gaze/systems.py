@@ -10,7 +10,10 @@ this sample's ray (Drake applies simultaneous discrete updates to the pre-update
 would otherwise hand the sensor the previous sample's ray) and the object poses of (almost)
 the same instant. Sample k's gaze object, GOA and GOAS are output from t_k + offset_s on.
 Stepped over a recording, the two systems give the numbers of
-:func:`gaze_autonomy.gaze.gaze_table.compute_gaze_table`.
+:func:`gaze_autonomy.gaze.gaze_table.compute_gaze_table`: a step computes its one sample with
+the float cores that the batch functions' one-row paths call too
+(``rays.world_gaze_ray_floats``, ``raycast.cast_one_ray_floats``,
+``angles.one_ray_angles_floats``; with a gaze cone the cast goes through ``cast_gaze``).
 """
 
 import numpy as np
@@ -20,11 +23,10 @@ from pydrake.multibody.tree import BodyIndex
 from pydrake.systems.framework import LeafSystem
 
 from gaze_autonomy.errors import GazeError, allowed
-from gaze_autonomy.gaze import vec3
-from gaze_autonomy.gaze.angles import gaze_object_angles, goas_update
+from gaze_autonomy.gaze import angles, raycast, rays, vec3
+from gaze_autonomy.gaze.angles import goas_update
 from gaze_autonomy.gaze.gaze_table import GazeConfig
 from gaze_autonomy.gaze.raycast import NO_TARGET, cast_gaze
-from gaze_autonomy.gaze.rays import world_gaze_rays
 from gaze_autonomy.gaze.targets import GazeTargets
 from gaze_autonomy.recording.types import CameraIntrinsics, PoseXyzQuat
 
@@ -79,25 +81,22 @@ class GazeRayReconstructor(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, offset_s, self._sample)
 
     def _sample(self, context, discrete_state) -> None:
-        X_WH = self._head.Eval(context).GetAsMatrix34()  # [R_WH | p_WH]
+        X_WH = self._head.Eval(context).GetAsMatrix34().tolist()  # rows of [R_WH | p_WH]
         valid_in = (
             self._valid_in.Eval(context)[0] > 0.5 if self._valid_in.HasValue(context) else True
         )
         confidence = (
-            self._confidence.Eval(context) if self._confidence.HasValue(context) else [1.0]
+            float(self._confidence.Eval(context)[0])
+            if self._confidence.HasValue(context) else 1.0
         )
-        origin, direction, valid = world_gaze_rays(
-            self._pixel.Eval(context)[None, :],
-            confidence,
-            self._camera,
-            self._head_T_camera,
-            X_WH[None, :, 3],
-            X_WH[None, :, :3],
-            self._min_confidence,
-            valid_in=[valid_in],
-        )
-        discrete_state.set_value(self._ray_state, np.concatenate([origin[0], direction[0]]))
-        discrete_state.set_value(self._valid_state, [float(valid[0])])
+        u, v = self._pixel.Eval(context).tolist()
+        # world_gaze_rays of this one sample, on floats (the module attribute: the copies
+        # bench swaps it).
+        origin, direction, valid = rays.world_gaze_ray_floats(
+            u, v, confidence, self._camera, self._head_T_camera, [row[3] for row in X_WH],
+            [row[:3] for row in X_WH], self._min_confidence, valid_in)
+        discrete_state.set_value(self._ray_state, [*origin, *direction])
+        discrete_state.set_value(self._valid_state, [float(valid)])
 
 
 class GazeObjectSensor(LeafSystem):
@@ -175,23 +174,27 @@ class GazeObjectSensor(LeafSystem):
 
     def _sample(self, context, discrete_state) -> None:
         columns = self._columns
-        ray = self._ray.Eval(context)
-        valid = self._ray_valid.Eval(context)[0] > 0.5 and vec3.all_finite(ray.tolist())
+        ray = self._ray.Eval(context).tolist()
+        valid = self._ray_valid.Eval(context)[0] > 0.5 and vec3.all_finite(ray)
         one_hot = np.zeros(columns)
         index = NO_TARGET
         if valid:
             poses = self._body_poses.Eval(context)
             # [R_WO | p_WO] of each object: one binding call per body.
-            X_WO = np.array([poses[i].GetAsMatrix34() for i in self._body_indices])
-            p_WO = X_WO[None, :, :, 3]
-            R_WO = X_WO[None, :, :, :3]
-            origin, direction = ray[None, :3], ray[None, 3:]
-            hits = cast_gaze(self._targets, origin, direction, p_WO, R_WO, self._cone_rad)
-            index = int(hits.index[0])
+            X_WO = [poses[i].GetAsMatrix34().tolist() for i in self._body_indices]
+            p_WO = [[row[3] for row in X] for X in X_WO]
+            R_WO = [[row[:3] for row in X] for X in X_WO]
+            origin, direction = ray[:3], ray[3:]
+            if self._cone_rad > 0.0:
+                hits = cast_gaze(self._targets, np.array([origin]), np.array([direction]),
+                                 np.array([p_WO]), np.array([R_WO]), self._cone_rad)
+                index, hit = int(hits.index[0]), hits.p_W_m[0]
+            else:  # cast_gaze of this one ray, on floats (module attributes, as above)
+                index, _, hit = raycast.cast_one_ray_floats(
+                    self._targets, origin, direction, p_WO, R_WO)
             if index != NO_TARGET:
                 one_hot[index] = 1.0
-            hit = hits.p_W_m[0]
-            goa = gaze_object_angles(self._targets, origin, direction, p_WO, R_WO)[0]
+            goa = angles.one_ray_angles_floats(self._targets, origin, direction, p_WO, R_WO)
         else:
             hit = np.full(3, np.nan)
             goa = np.full(columns, np.nan)
