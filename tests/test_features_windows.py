@@ -11,6 +11,7 @@ from gaze_autonomy.features.windows import (
     fill_step,
     gather_windows,
     slot_columns,
+    slot_columns_floats,
     step_channels,
     window_valid,
 )
@@ -69,6 +70,13 @@ def test_one_step_at_a_time_gives_the_batch_channels():
         np.testing.assert_array_equal(row, batch[t])
         assert row.dtype == np.float32
         previous = row[: n + 1, 3].astype(float)
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 6])
+def test_one_step_slots_are_the_vectorised_ones(n):
+    order = np.random.default_rng(n).permutation(n)
+    for k in (1, 4, 5):
+        assert slot_columns_floats(order.tolist(), k) == slot_columns(order, k).tolist()
 
 
 def test_window_is_rebuilt_in_the_order_of_its_own_step():

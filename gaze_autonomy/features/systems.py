@@ -22,7 +22,13 @@ from pydrake.systems.framework import LeafSystem
 from gaze_autonomy.errors import GazeError, allowed
 from gaze_autonomy.features.config import CHANNELS, FeatureConfig
 from gaze_autonomy.features.indexing import object_order_floats
-from gaze_autonomy.features.windows import GOA_UNKNOWN_RAD, N_CHANNELS, fill_step, slot_columns
+from gaze_autonomy.features.windows import (
+    GOA_UNKNOWN_RAD,
+    N_CHANNELS,
+    fill_step,
+    slot_columns,
+    slot_columns_floats,
+)
 
 DEFAULT_EXTRACTOR_OFFSET_S = 2e-3
 DEFAULT_PERIOD_S = 1.0 / 60.0
@@ -138,7 +144,7 @@ class FeatureExtractor(LeafSystem):
         sample_valid = state.get_value(self._sample_valid).tolist()[1:] + [float(valid)]
         count = state.get_value(self._count)[0] + 1
         order = object_order_floats([gos.count(j) for j in range(n)], goa[:n].tolist())
-        slots = slot_columns(np.array(order), config.n_feature_objects)
+        slots = slot_columns_floats(order, config.n_feature_objects)
         window_ok = count >= w and sum(sample_valid) >= config.min_valid_fraction * w
         # windows.window_from_rows of the rows t_{k-w+1} … t_k and these slots; the rows hold
         # float32 values, as the batch's channels.
@@ -150,7 +156,7 @@ class FeatureExtractor(LeafSystem):
         discrete_state.set_value(self._count, [count])
         discrete_state.set_value(self._window, window)
         discrete_state.set_value(self._window_valid, [float(window_ok)])
-        discrete_state.set_value(self._slots, slots.astype(float))
+        discrete_state.set_value(self._slots, [float(s) for s in slots])
 
     def _calc_order(self, context, output) -> None:
         slots = context.get_discrete_state(self._slots).get_value().astype(int)

@@ -103,6 +103,12 @@ def slot_columns(order: np.ndarray, n_feature_objects: int) -> np.ndarray:
     return np.concatenate([kept, pad, support], axis=-1)
 
 
+def slot_columns_floats(order: list, n_feature_objects: int) -> list:
+    """:func:`slot_columns` of one step's order (a list of n ints), as a list."""
+    n = len(order)
+    return order[:n_feature_objects] + [n + 1] * max(0, n_feature_objects - n) + [n]
+
+
 def gather_windows(
     channels: np.ndarray, slots: np.ndarray, ends: np.ndarray, config: FeatureConfig
 ) -> np.ndarray:
