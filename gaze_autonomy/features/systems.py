@@ -95,6 +95,7 @@ class FeatureExtractor(LeafSystem):
         self._channels = np.array([CHANNELS.index(c) for c in config.channels])[:, None]
         self._nan_columns = np.full(n + 1, np.nan)
         self._nan_window = np.full(w * config.n_features, np.nan)
+        self._nan_columns.flags.writeable = self._nan_window.flags.writeable = False
 
         m1 = len(sensor_columns)
         self._index = self.DeclareVectorInputPort("gaze_object_index", 1)

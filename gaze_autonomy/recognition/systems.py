@@ -89,6 +89,7 @@ class ActionPrimitiveRecogniser(LeafSystem):
         self._support_slot = config.n_target_slots
         n_classes = len(config.class_names)
         self._nan_pair = np.full(n_classes, np.nan)
+        self._nan_pair.flags.writeable = False
 
         self._window = self.DeclareVectorInputPort("window", window_size)
         self._order = self.DeclareAbstractInputPort("object_order", AbstractValue.Make(tuple()))
