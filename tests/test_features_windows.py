@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 
 from gaze_autonomy.errors import ConfigError
-from gaze_autonomy.features.config import FeatureConfig, parse_features
+from gaze_autonomy.features.config import CHANNELS, FeatureConfig, parse_features
 from gaze_autonomy.features.indexing import rolling_object_order
 from gaze_autonomy.features.windows import (
     GOA_UNKNOWN_RAD,
     gather_windows,
     slot_columns,
     step_channels,
+    window_from_rows,
     window_valid,
 )
 
@@ -98,6 +99,27 @@ def test_figure_2_window_ranks_the_pitcher_first():
     np.testing.assert_array_equal(x[:, 0], gos == pitcher)  # GO: Object 1 column
     np.testing.assert_array_equal(x[:, 4], gos == table)  # GO: support-surface column
     np.testing.assert_allclose(x[0, 15:20], [0.9, 0.5, 0.2, 0.1, 0.3], rtol=1e-6)  # GOA
+
+
+@pytest.mark.parametrize("features", [("HO", "GO", "GOA", "GOAS"), ("GO", "GOA")])
+def test_window_gather_is_each_row_s_columns_and_channels(features):
+    config = FeatureConfig(features=features, window_steps=4, n_feature_objects=3,
+                           n_target_slots=2)
+    rng = np.random.default_rng(0)
+    channels = rng.normal(size=(20, 5, len(CHANNELS))).astype(np.float32)  # n = 3 objects
+    rows = rng.integers(0, 20, size=(6, 4))
+    cols = rng.integers(0, 5, size=(6, 4))
+    x = window_from_rows(channels, rows, cols, config)
+    assert x.shape == (6, 4, config.n_features) and x.dtype == np.float32
+    for k in range(6):
+        for j in range(4):
+            expected = [channels[rows[k, j], col, CHANNELS.index(c)]
+                        for c in config.channels for col in cols[k]]
+            np.testing.assert_array_equal(x[k, j], expected)
+    with pytest.raises(IndexError):
+        window_from_rows(channels, rows, np.where(cols == 4, 5, cols), config)
+    with pytest.raises(IndexError):
+        window_from_rows(channels, rows - 20, cols, config)
 
 
 def test_a_window_needs_w_earlier_steps_and_enough_valid_samples():
