@@ -30,7 +30,7 @@ def test_quick_recognition_bench_times_the_pipeline_beside_plain_torch(tmp_path,
     figures = json.loads(out.read_text())
     for name in ("pipeline_step_us_p50", "pipeline_step_us_p99", "recogniser_step_us_p50",
                  "recogniser_step_us_p99", "torch_call_us_p50", "train_windows_per_s",
-                 "loso_fold_s"):
+                 "train_windows_per_cpu_s", "loso_fold_s"):
         assert math.isfinite(figures[name]) and figures[name] > 0, name
     # The whole step holds the recogniser's update, which holds the network's call.
     assert figures["pipeline_step_us_p50"] > figures["recogniser_step_us_p50"]

@@ -43,7 +43,7 @@ def test_training_masks_unseen_pairs_and_weights_classes(run):
     w = class_weights(np.array([0, 0, 0, 1]), 3)
     np.testing.assert_allclose(w, [4 / 6, 4 / 2, 0.0])  # N / (seen · n_c); unseen 0
     assert (out / "loss.png").is_file()
-    assert trained.metrics["train_windows_per_s"] > 0
+    assert trained.metrics["train_windows_per_s"] > 0 and trained.metrics["train_cpu_s"] > 0
 
 
 def test_round_trip_gives_the_same_probabilities(run):

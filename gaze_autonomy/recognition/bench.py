@@ -15,7 +15,8 @@ the network is the bundled model when it is there, else an untrained one of the 
 - ``torch_call_us_p50`` / ``_p99``: the plain torch call of the same network on the same
   window, in the same run (the baseline the recogniser's figure is read against).
 - ``train_windows_per_s``: :func:`training.train` throughput, one process, one thread, batch
-  128, on windows of the same recording (seeded labels; the cost does not depend on them).
+  128, on windows of the same recording (seeded labels; the cost does not depend on them);
+  ``train_windows_per_cpu_s`` the same in the thread's CPU time.
 - ``loso_fold_s``: one leave-one-subject-out fold on one activity, estimated as
   20 epochs × ``LOSO_FOLD_WINDOWS`` / ``train_windows_per_s`` (the fold's 9 subjects × 4
   trials of the default corpus's powdered drink hold 66,186 labelled windows on average);
@@ -125,6 +126,7 @@ def _train_figures(figures: dict, quick: bool) -> None:
     trained = train(ws, config, TrainConfig(epochs=1), progress=False)
     rate = trained.metrics["train_windows_per_s"]
     figures["train_windows_per_s"] = round(float(rate), 0)
+    figures["train_windows_per_cpu_s"] = round(len(ws) / trained.metrics["train_cpu_s"], 0)
     figures["loso_fold_s"] = round(20 * LOSO_FOLD_WINDOWS / rate, 0)
     figures["loso_10_folds_min"] = round(5 * 20 * LOSO_FOLD_WINDOWS / rate / 60, 1)
 

@@ -6,8 +6,12 @@ classes never seen in training excluded (masked out of the softmax). The input n
 (per-feature mean and standard deviation) is fitted on the training windows only.
 
 Speed: one torch thread per process (two processes on two cores beat one process with two
-threads for this small network), batches gathered from the per-step arrays with one numpy
-fancy-index each (no per-window Python), a single pre-shuffled permutation per epoch.
+threads for this small network); oneDNN's LSTM kernels, torch's default on CPU: PyTorch's own
+run each of the 75 steps as a dozen small autograd ops and train 1.3–1.5× slower (batch 128,
+one thread, torch 2.13, the 2-core benchmark machine, interleaved runs, thread CPU time);
+oneDNN pays ~0.1 s in a process's first epoch for its primitives, and its weights differ from
+the other kernels' by ~1e-7 after an epoch; batches gathered from the per-step arrays with one
+flat numpy take each (no per-window Python); a single pre-shuffled permutation per epoch.
 
 A run folder holds ``model.safetensors`` (parameters only: nothing executes on load),
 ``card.json`` (feature config, classes, normalisation, class mask, training config, data
@@ -249,37 +253,30 @@ def train(
     history = {"loss": [], "accuracy": [], "epoch_s": []}
     bar = tqdm(total=train_config.epochs * n, desc="train", unit="win", unit_scale=True,
                disable=not progress)
-    start = time.perf_counter()
-    # PyTorch's own LSTM kernels train this small network ~15 % faster than oneDNN's here
-    # (batch 128, one thread); inference keeps oneDNN, ~3× faster for one window.
-    previous_mkldnn = torch.backends.mkldnn.enabled
-    torch.backends.mkldnn.enabled = False
-    try:
-        for epoch in range(train_config.epochs):
-            model.train()
-            t0 = time.perf_counter()
-            perm = rng.permutation(n)
-            total_loss, correct = 0.0, 0
-            for s in range(0, n, bs):
-                idx = perm[s : s + bs]
-                xb = torch.from_numpy(labelled.x(idx))
-                yb = y_all[idx]
-                logits, loss = model(xb, yb, weight=weight_t)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                opt.step()
-                total_loss += float(loss.detach()) * len(idx)
-                correct += int((logits.argmax(1) == yb).sum())
-                bar.update(len(idx))
-            history["loss"].append(total_loss / n)
-            history["accuracy"].append(correct / n)
-            history["epoch_s"].append(time.perf_counter() - t0)
-            bar.set_postfix(epoch=epoch + 1, loss=f"{total_loss / n:.3f}",
-                            acc=f"{correct / n:.3f}")
-    finally:
-        torch.backends.mkldnn.enabled = previous_mkldnn
+    start, start_cpu = time.perf_counter(), time.thread_time()
+    for epoch in range(train_config.epochs):
+        model.train()
+        t0 = time.perf_counter()
+        perm = rng.permutation(n)
+        total_loss, correct = 0.0, 0
+        for s in range(0, n, bs):
+            idx = perm[s : s + bs]
+            xb = torch.from_numpy(labelled.x(idx))
+            yb = y_all[idx]
+            logits, loss = model(xb, yb, weight=weight_t)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            total_loss += float(loss.detach()) * len(idx)
+            correct += int((logits.argmax(1) == yb).sum())
+            bar.update(len(idx))
+        history["loss"].append(total_loss / n)
+        history["accuracy"].append(correct / n)
+        history["epoch_s"].append(time.perf_counter() - t0)
+        bar.set_postfix(epoch=epoch + 1, loss=f"{total_loss / n:.3f}", acc=f"{correct / n:.3f}")
     bar.close()
     seconds = time.perf_counter() - start
+    cpu_seconds = time.thread_time() - start_cpu  # leaves out the waits for a core
     trained = TrainedRecogniser(
         model=model,
         feature_config=feature_config,
@@ -292,6 +289,7 @@ def train(
     )
     trained.metrics = {
         "train_s": seconds,
+        "train_cpu_s": cpu_seconds,
         "train_windows_per_s": train_config.epochs * n / seconds,
         **training_metrics(trained, labelled, train_config.seed),
     }
