@@ -15,8 +15,10 @@ the network is the bundled model when it is there, else an untrained one of the 
 - ``torch_call_us_p50`` / ``_p99``: the plain torch call of the same network on the same
   window, in the same run (the baseline the recogniser's figure is read against).
 - ``train_windows_per_s``: :func:`training.train` throughput, one process, one thread, batch
-  128, on windows of the same recording (seeded labels; the cost does not depend on them);
-  ``train_windows_per_cpu_s`` the same in the thread's CPU time.
+  128, one epoch on windows of the same recording (seeded labels; the cost does not depend on
+  them), the process's second call: the first pays once what a fold's 20 epochs pay once
+  (oneDNN's LSTM primitives, ~0.1 s, 10–15 % of this epoch), ``_first_call`` its figure;
+  ``train_windows_per_cpu_s`` the second call's in the thread's CPU time.
 - ``loso_fold_s``: one leave-one-subject-out fold on one activity, estimated as
   20 epochs × ``LOSO_FOLD_WINDOWS`` / ``train_windows_per_s`` (the fold's 9 subjects × 4
   trials of the default corpus's powdered drink hold 66,186 labelled windows on average);
@@ -123,9 +125,11 @@ def _train_figures(figures: dict, quick: bool) -> None:
     count = min(len(ws), 1_280 if quick else TRAIN_WINDOWS)
     ws = ws.subset(np.arange(len(ws)) < count)
     ws.y = rng.integers(0, len(config.class_names), size=len(ws))
+    first = train(ws, config, TrainConfig(epochs=1), progress=False)
     trained = train(ws, config, TrainConfig(epochs=1), progress=False)
     rate = trained.metrics["train_windows_per_s"]
     figures["train_windows_per_s"] = round(float(rate), 0)
+    figures["train_windows_per_s_first_call"] = round(first.metrics["train_windows_per_s"], 0)
     figures["train_windows_per_cpu_s"] = round(len(ws) / trained.metrics["train_cpu_s"], 0)
     figures["loso_fold_s"] = round(20 * LOSO_FOLD_WINDOWS / rate, 0)
     figures["loso_10_folds_min"] = round(5 * 20 * LOSO_FOLD_WINDOWS / rate / 60, 1)
