@@ -64,6 +64,29 @@ def test_chained_segments_pass_their_vias_with_the_given_velocity():
     assert trajectory.duration < stopping.duration
 
 
+def test_a_via_with_velocity_at_a_joint_limit_is_passed_at_rest_rather_than_overshot():
+    """A via on joint 6's bound (IK's goals sit there) passed with velocity: the segments on
+    either side would overshoot the bound (by up to 0.64 mrad in the scripts' transits, where
+    the safety monitor allows 1 mrad); the via is passed at rest instead, the others keep
+    theirs."""
+    upper = LIMITS.position_upper[5]
+    q_via = Q1.copy()
+    q_via[5] = upper
+    v_via = np.zeros(7)
+    v_via[5] = 0.2  # toward the bound
+    v_via[0] = 0.1
+    q_end = Q1.copy()
+    q_end[5] = upper - 0.3
+    q_end[0] += 0.3
+    vias = [v_via, v_via]
+    trajectory = plan_joint_path(JointState.at_rest(Q1), [0.5 * (Q1 + q_via), q_via, q_end],
+                                 LIMITS, via_velocities=vias)
+    assert check_limits(trajectory, LIMITS) == []
+    at_via = trajectory.value(trajectory.segments[0].duration + trajectory.segments[1].duration)
+    np.testing.assert_allclose(at_via.q, q_via, atol=1e-9)
+    np.testing.assert_allclose(at_via.v, 0.0, atol=1e-9)
+
+
 def test_a_trajectory_may_start_moving_online_update_from_the_current_state():
     moving = JointState(Q1, 0.5 * LIMITS.velocity, np.zeros(7))
     trajectory = plan_joint_path(moving, [Q2], LIMITS)

@@ -199,6 +199,42 @@ def run_intent(scenario: Scenario, steps: list[IntentStep], meshcat=None, config
                       time.perf_counter() - start, counts, events)
 
 
+@dataclass
+class DryStep:
+    """One step of a dry run: the step, the planner's ``Plan`` or ``Refusal``, its CPU time."""
+
+    step: IntentStep
+    result: object
+    cpu_ms: float
+
+
+def dry_run(scenario: Scenario, steps: list[IntentStep], config: ExecutorConfig | None = None,
+            affordances=None) -> list[DryStep]:
+    """Plans ``steps`` ahead without simulating: each on the world the plan before it leaves
+    (``primitives.planned_outcome``: kinematic, the held object riding along, a release
+    leaving it where the plan puts it), every planning scene built first as the executor
+    does, the script's set-down gaze points as in ``run_intent``. Stops after a refusal.
+    For comparing planner settings on equal plans and checking every primitive's plan
+    cheaply (no dynamics: the simulated runs are ``run_intent``'s)."""
+    from gaze_autonomy.autonomy.primitives import Plan, PrimitiveRequest, planned_outcome
+
+    config = load_executor_config() if config is None else config
+    world = PlanningWorld(scenario).build_scenes()
+    planner = PrimitivePlanner(world, affordances or load_affordances(), config)
+    snapshot, held, out = world.initial_snapshot(), "", []
+    for step in steps:
+        gaze = set_down_gaze_point(scenario, held) if step.verb == "set_down" and held else None
+        request = PrimitiveRequest(step.verb, step.target, step.subverb, gaze_point_W=gaze)
+        c0 = time.process_time()
+        result = planner.plan(snapshot, request)
+        out.append(DryStep(step, result, (time.process_time() - c0) * 1e3))
+        if not isinstance(result, Plan):
+            break
+        snapshot = planned_outcome(world, snapshot, result)
+        held = snapshot.held
+    return out
+
+
 def _held_after(step: IntentStep, record, held: str) -> str:
     if step.verb == "reach" and record.outcome == "done":
         return step.target

@@ -187,13 +187,38 @@ def plan_joint_path(
         raise PlanningError(f"via_velocities has shape {vias.shape}; expected {(m - 1, DOFS)}")
     if not np.all(np.isfinite(waypoints_q)):
         raise PlanningError("a joint waypoint is not finite")
-    segments, current = [], start
+    segments = _chain(start, waypoints_q, vias, limits)
+    # A segment that passes through a via with velocity may overshoot a position limit the
+    # waypoints sit at (IK's goals on a joint's bound; ruckig's position limits are not a
+    # guarantee there): up to 0.64 mrad on joint 6 in the three scripts' transits. The vias
+    # at both ends of such a segment are then passed at rest (a segment from rest to rest
+    # stays between its ends).
+    beyond = [k for k, segment in enumerate(segments) if _beyond(segment, limits)]
+    if beyond and np.any(vias):
+        vias = vias.copy()
+        for k in beyond:
+            vias[max(k - 1, 0):k + 1] = 0.0
+        segments = _chain(start, waypoints_q, vias, limits)
+    return JointTrajectory(segments)
+
+
+def _chain(start: JointState, waypoints_q, vias, limits: JointLimits) -> list:
+    segments, current, m = [], start, len(waypoints_q)
     for k, q in enumerate(waypoints_q):
         v = vias[k] if k < m - 1 else np.zeros(DOFS)
         target = JointState(q, v, np.zeros(DOFS))
         segments.append(_segment(current, target, limits))
         current = target
-    return JointTrajectory(segments)
+    return segments
+
+
+def _beyond(segment, limits: JointLimits, tol_rad: float = 1e-9) -> bool:
+    """Whether a ruckig segment's exact position extrema pass a joint's limit."""
+    extrema = segment.position_extrema
+    low = np.array([e.min for e in extrema])
+    high = np.array([e.max for e in extrema])
+    return bool(np.any(low < limits.position_lower - tol_rad)
+                or np.any(high > limits.position_upper + tol_rad))
 
 
 def plan_stop(start: JointState, limits: JointLimits) -> JointTrajectory:

@@ -1,6 +1,6 @@
-"""Dry runs of the three scenarios' scripts: each primitive planned on the world the last
-plan leaves (``primitives.planned_outcome``, no simulation), every planning scene built
-first (as the executor does), CPU time per plan.
+"""Dry runs of the three scenarios' scripts (``autonomy.execute.dry_run``): each primitive
+planned on the world the last plan leaves (``primitives.planned_outcome``, no simulation),
+every planning scene built first (as the executor does), CPU time per plan.
 
 For comparing planner settings at equal plans: each setting's plans (durations, IK goals,
 clearance) are printed beside the first setting's, with the CPU-time median and total.
@@ -11,7 +11,6 @@ Settings run interleaved (a, b, b, a, ...) so a loaded machine's drift falls on 
 """
 
 import argparse
-import time
 
 import numpy as np
 
@@ -22,36 +21,21 @@ def dry_run(step_rad: float):
     """[(scenario, primitive, duration_s, ik_goals, clearance_mm, cpu_ms)] for one setting."""
     import gaze_autonomy.autonomy.primitives as P
     from gaze_autonomy.autonomy.commands import scenario_intent
-    from gaze_autonomy.autonomy.config import load_affordances
-    from gaze_autonomy.autonomy.execute import set_down_gaze_point
-    from gaze_autonomy.autonomy.world import PlanningWorld
+    from gaze_autonomy.autonomy.execute import dry_run as plan_ahead
 
     P.path_check_points.__defaults__ = (step_rad, P.PATH_SAMPLE_S, False)
     rows = []
     for name in SCENARIOS:
         scenario, steps = scenario_intent(name)
-        world = PlanningWorld(scenario).build_scenes()
-        planner = P.PrimitivePlanner(world, load_affordances())
-        snapshot, held = world.initial_snapshot(), ""
-        for step in steps:
-            gaze = (set_down_gaze_point(scenario, held)
-                    if step.verb == "set_down" and held else None)
-            request = P.PrimitiveRequest(step.verb, step.target, step.subverb, gaze_point_W=gaze)
-            c0 = time.process_time()
-            plan = planner.plan(snapshot, request)
-            cpu_ms = (time.process_time() - c0) * 1e3
+        for dry in plan_ahead(scenario, steps):
+            step, plan = dry.step, dry.result
             label = f"{step.verb} {step.target} {step.subverb}".strip()
             if not isinstance(plan, P.Plan):
-                rows.append((name, label, float("nan"), 0, float("nan"), cpu_ms))
-                break
+                rows.append((name, label, float("nan"), 0, float("nan"), dry.cpu_ms))
+                continue
             duration = sum(s.trajectory.duration for s in plan.stages if s.trajectory)
             rows.append((name, label, round(duration, 3), plan.ik_goals,
-                         round(plan.min_clearance_m * 1e3, 3), cpu_ms))
-            snapshot = P.planned_outcome(world, snapshot, plan)
-            if step.verb == "reach":
-                held = step.target
-            elif step.verb == "set_down" or plan.subverb in ("close", "screw"):
-                held = ""
+                         round(plan.min_clearance_m * 1e3, 3), dry.cpu_ms))
     return rows
 
 
