@@ -10,6 +10,7 @@ from gaze_autonomy.loop.diagram import build_loop_diagram
 from gaze_autonomy.loop.records import LoopRun
 from gaze_autonomy.loop.run import run_loop
 from gaze_autonomy.recording.types import VERBS
+from gaze_autonomy.scene.scenario import head_sphere_centre_W
 from gaze_autonomy.scene.station import make_simulator
 
 REPO = Path(__file__).resolve().parents[1]
@@ -69,6 +70,13 @@ def test_the_recogniser_output_reaches_the_executor_in_its_slots():
     hands = parts.hand_objects.GetOutputPort("hand_objects").Eval(
         parts.hand_objects.GetMyContextFromRoot(root))
     assert hands.tolist() == [-1.0, -1.0]
+    # The executor plans round the operator's head where the operator holds it, as the
+    # safety monitor checks it (not where the scenario has it).
+    X_WH = parts.operator.GetOutputPort("head_pose").Eval(
+        parts.operator.GetMyContextFromRoot(root)).GetAsMatrix4()
+    snapshot = parts.executor._snapshot(ex, parts.executor.state(ex), root.get_time())
+    np.testing.assert_allclose(snapshot.p_W_head, head_sphere_centre_W(parts.scenario, X_WH))
+    assert np.linalg.norm(snapshot.p_W_head - head_sphere_centre_W(parts.scenario)) > 1e-4
 
 
 def test_the_overlays_exist_from_the_first_frame():
