@@ -860,3 +860,29 @@ def test_ignored_pairs_dropped_in_python_and_in_scene_graph(planner):
         assert scene._filtered == 0
         assert near() == before - {first}
     assert near() == before
+
+
+def test_a_lift_that_cannot_keep_the_pose_all_the_way_up_keeps_it_off_the_table_only(
+        cap_lifted, monkeypatch):
+    """The closed loop's cleaning sponge (recogniser, seed 1, 229 s;
+    tests/data/cleaning_sponge_bottle_held_high_lift.json): the spray bottle held where its
+    vertical lift kept its orientation only to 'lift 8' (24 cm up), so every move and every
+    set-down was refused (74 set-down candidates) and the run ended holding it. The lift
+    now keeps the pose for its first LIFT_STRICT_M and above that keeps within the transit's
+    tolerances: the set-down is planned, and the bottle upright on the table after it."""
+    from gaze_autonomy.autonomy import primitives
+
+    planner, _ = cap_lifted
+    state = _loop_state("cleaning_sponge_bottle_held_high_lift.json")
+    request = PrimitiveRequest("set_down", "table", gaze_point_W=np.array(
+        [0.36, 0.02, planner.table_z]))
+    plan = planner.plan(state, request)
+    assert isinstance(plan, Plan), plan.reason
+    assert plan.post.kind == "placed"
+    after = planned_outcome(planner.world, state, plan)
+    z_axis = after.object_poses_W["spray_bottle"][:3, 2]
+    assert z_axis[2] > np.cos(np.deg2rad(2.0))  # upright
+    # Kept strict all the way up, as before, it is refused at the lift.
+    monkeypatch.setattr(primitives, "LIFT_STRICT_M", 10.0)
+    refused = planner.plan(state, request)
+    assert isinstance(refused, Refusal) and "'lift 8'" in refused.reason, refused

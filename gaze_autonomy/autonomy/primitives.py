@@ -106,6 +106,9 @@ PATH_CHECK_STEP_RAD = 0.03
 # it) while the gripper is empty: the wrist spins once in a transit (7.2 rad in the bottle's
 # reach), which the path check sees; holding something, it would swing the object round.
 CHAIN_MAX_STEP_RAD = 1.0
+# A carry's lift keeps the held object's pose this far up at least; above, where the pose
+# cannot be kept, within the transit's tolerances (_lift_chain).
+LIFT_STRICT_M = 0.06
 # A transit by the home posture first rises this much along a line (_transit_via_home).
 VIA_HOME_RISE_M = 0.15
 # ...and goes home in joint space: all joints at once, or where that passes into something,
@@ -414,6 +417,30 @@ class PrimitivePlanner:
             qs.append(q)
         return qs
 
+    def _lift_chain(self, scene, held, lift, ignore, q_start):
+        """IK of a carry's vertical lift: the object's pose held all the way up; where that
+        cannot be followed, straight for the first ``LIFT_STRICT_M`` (off what it stood on or
+        in) and above that within the transit's tolerances (``VIA_TOL_M``, ``VIA_TOL_RAD``):
+        the closed loop held the spray bottle where every lift kept its orientation only to
+        'lift 8' (24 cm up; the orientation then missed by 56-81 mrad), and neither the move to
+        the sponge nor a set-down could be planned (cleaning sponge, recogniser, seed 1)."""
+        goals = self._pose_goals("lift", held, lift, CONTACT_CLEARANCE_M, ignore)
+        try:
+            return self._ik_chain(scene, goals, q_start)
+        except _Refuse as strict:
+            z0 = lift[0][2, 3]
+            near = [X for X in lift if X[2, 3] - z0 <= LIFT_STRICT_M + 1e-9]
+            far = lift[len(near):]
+            if not far:
+                raise
+            goals = (self._pose_goals("lift", held, near, CONTACT_CLEARANCE_M, ignore)
+                     + self._pose_goals("lift (loose)", held, far, CONTACT_CLEARANCE_M,
+                                        ignore, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD))
+            try:
+                return self._ik_chain(scene, goals, q_start)
+            except _Refuse:
+                raise strict from None
+
     def _pose_goals(self, name, frame, poses, min_distance_m, ignore=(), tol_m=0.002,
                     tol_rad=DEFAULT_ANGLE_TOL_RAD):
         return [pose_goal(f"{name} {k}", frame, Xp, tol_m=tol_m, tol_rad=tol_rad,
@@ -584,8 +611,7 @@ class PrimitivePlanner:
                                  tol_m=0.001, tol_rad=goal_tol_rad)
         if q_goal is None:
             q_goal = self._ik(scene, final[0], start.q, start.q).q
-        q_lift = self._ik_chain(scene, self._pose_goals("lift", held, lift, CONTACT_CLEARANCE_M,
-                                                        ignore_start), start.q)
+        q_lift = self._lift_chain(scene, held, lift, ignore_start, start.q)
         q_transit = self._ik_chain(scene, self._pose_goals(
             "carry", held, transit[:-1], TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M,
             tol_rad=VIA_TOL_RAD) + self._pose_goals("above goal", held, transit[-1:],
