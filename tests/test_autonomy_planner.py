@@ -886,3 +886,26 @@ def test_a_lift_that_cannot_keep_the_pose_all_the_way_up_keeps_it_off_the_table_
     monkeypatch.setattr(primitives, "LIFT_STRICT_M", 10.0)
     refused = planner.plan(state, request)
     assert isinstance(refused, Refusal) and "'lift 8'" in refused.reason, refused
+
+
+def test_a_spot_counts_as_graspable_again_only_if_reached_from_home_too(cap_lifted, monkeypatch):
+    """The cap let go at the edge of the arm's reach (0.82 m from its base; cleaning sponge,
+    intent, operator seed 4) had a pre-grasp solvable from the release posture only, and every
+    later reach, seeded from where the arm then was and from home, was refused. A set-down
+    spot now counts as graspable again only if its pre-grasp is solved from home as well."""
+    from types import SimpleNamespace
+
+    planner, snapshot = cap_lifted
+    X_cap = snapshot.object_poses_W["spray_bottle_cap"].copy()
+    q_release = planner.q_home + 0.3
+    asked = []
+
+    def ik(scene, goal, q_prev, q_start, raise_on_fail=True, snopt=True):
+        asked.append(np.array(q_prev))
+        return SimpleNamespace(success=bool(np.allclose(q_prev, q_release)))
+
+    monkeypatch.setattr(planner, "_ik", ik)
+    assert not planner._graspable_at(snapshot, "spray_bottle_cap", X_cap, q_release)
+    assert any(np.allclose(q, planner.q_home) for q in asked)
+    monkeypatch.setattr(planner, "_ik", lambda *a, **k: SimpleNamespace(success=True))
+    assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap, q_release)

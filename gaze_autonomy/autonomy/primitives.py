@@ -1082,7 +1082,11 @@ class PrimitivePlanner:
         one of its grasp frames has an IK solution with the hand empty. A set-down turned
         the spray bottle's cap where no pre-grasp orientation could be met (closed loop,
         cleaning sponge, recogniser, seed 0: "orientation of gripper misses its tolerance by
-        75 mrad", refused until the run's end, the cap never screwed on)."""
+        75 mrad", refused until the run's end, the cap never screwed on). Solved from the
+        home posture as well as from ``q_seed`` (where the arm lets it go): a later reach
+        starts elsewhere and seeds from there and from home, and the cap let go at the edge of
+        the arm's reach (0.82 m from its base), graspable from the release posture only, was
+        refused at every later reach (cleaning sponge, intent, operator seed 4)."""
         released = {**snapshot.object_poses_W, held: X_WO}
         empty = self.world.posed(WorldSnapshot(q_seed, released))
         for frame in geo.grasp_frame_names(held):
@@ -1090,7 +1094,9 @@ class PrimitivePlanner:
             goal = pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
                              min_distance_m=TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD,
                              arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
-            if self._ik(empty, goal, q_seed, q_seed, raise_on_fail=False).success:
+            if (self._ik(empty, goal, q_seed, q_seed, raise_on_fail=False).success
+                    and self._ik(empty, goal, self.q_home, self.q_home,
+                                 raise_on_fail=False).success):
                 return True
         return False
 
