@@ -1666,7 +1666,8 @@ def path_check_points(trajectory, step_rad: float = PATH_CHECK_STEP_RAD,
     ``with_times`` their times (N,) from its start first): its start,
     its end, and wherever some joint has moved ``step_rad`` since the last check point
     (sampled every ``dt_s``). Spaced by motion, not time: a slow stretch is not checked more
-    densely than a fast one, and no stretch less densely than every 0.015 rad."""
+    densely than a fast one, and no stretch less densely than every ``step_rad``
+    (``_path_clearance`` halves a stretch its ends' clearances cannot vouch for)."""
     t, q, _, _ = trajectory.sample(dt_s)
     keep, last = [0], q[0]
     for k in range(1, len(q) - 1):
