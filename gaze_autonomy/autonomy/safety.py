@@ -51,7 +51,7 @@ from gaze_autonomy.scene.arm import (
 )
 from gaze_autonomy.scene.scenario import (
     check_yaml_against_schema,
-    head_sphere_centre_W,
+    head_sphere_in_head_frame,
     person_head_sphere,
 )
 
@@ -644,8 +644,9 @@ class SafetyMonitor(LeafSystem):
         # The tool's body carries collision geometry (it is the gripper's base).
         self._tool_row = list(self._geometry.body_index).index(int(frame.body().index()))
         self._X_BT = frame.GetFixedPoseInBodyFrame().GetAsMatrix4()
-        self._scenario = scenario
         self._p_W_head_m, self._head_radius_m = person_head_sphere(scenario)
+        # The sphere's centre in the head frame, so that it follows a moving head.
+        self._p_H_head_m = head_sphere_in_head_frame(scenario)
         plant = handles.plant
 
         self._arm_state = self.DeclareVectorInputPort("arm_state", 14)
@@ -700,8 +701,8 @@ class SafetyMonitor(LeafSystem):
         p_W_tool = X_WB[:3, :3] @ self._X_BT[:3, 3] + X_WB[:3, 3]
         p_W_head = self._p_W_head_m
         if self._head_pose.HasValue(context):
-            p_W_head = head_sphere_centre_W(self._scenario,
-                                            self._head_pose.Eval(context).GetAsMatrix4())
+            X_WH = self._head_pose.Eval(context).GetAsMatrix4()
+            p_W_head = X_WH[:3, :3] @ self._p_H_head_m + X_WH[:3, 3]
         invalid = check_finite(arm_state=x, arm_desired_state=x_d, grasp_state=[held],
                                body_poses=X_WB_all, head_pose=p_W_head)
         if invalid is None and not (held == round(held) and -1 <= held < self._num_objects):

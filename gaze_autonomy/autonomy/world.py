@@ -224,8 +224,9 @@ class PlanningScene:
             self._id_sets[name] = frozenset(self.plant.GetCollisionGeometriesForBody(body))
         return self._id_sets[name]
 
-    def _kept_ids(self, a, b) -> bool:
-        for A, B in self._ignored[self._filtered:]:
+    @staticmethod
+    def _kept_ids(a, b, ignored) -> bool:
+        for A, B in ignored:
             if ((a in A and (B is None or b in B)) or (b in A and (B is None or a in B))):
                 return False
         return True
@@ -234,9 +235,11 @@ class PlanningScene:
         """Signed distances (id_A, id_B, distance) of the kept pairs within the bound."""
         query = self.plant.get_geometry_query_input_port().Eval(self.plant_context)
         pairs = query.ComputeSignedDistancePairwiseClosestPoints(max_distance_m)
-        if len(self._ignored) == self._filtered:
+        ignored = self._ignored[self._filtered:]  # those SceneGraph does not filter
+        if not ignored:
             return [(p.id_A, p.id_B, p.distance) for p in pairs]
-        return [(p.id_A, p.id_B, p.distance) for p in pairs if self._kept_ids(p.id_A, p.id_B)]
+        return [(p.id_A, p.id_B, p.distance) for p in pairs
+                if self._kept_ids(p.id_A, p.id_B, ignored)]
 
     def clearances_m(self, q=None, max_distance_m: float = CLEARANCE_QUERY_M):
         """(all, arm links): the smallest signed distance between the robot (with the held
@@ -291,7 +294,6 @@ class _Ignoring:
 class _TransientFilter:
     def __init__(self, scene: PlanningScene, pairs):
         self._scene, self._pairs, self._ids = scene, list(pairs), []
-        self._filtered_before = scene._filtered
 
     def __enter__(self):
         for a, b in self._pairs:

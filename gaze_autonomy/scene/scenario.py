@@ -395,17 +395,22 @@ def person_head_sphere(scenario: Scenario) -> tuple[np.ndarray, float]:
     return p_WC, float(sphere.radius_m)
 
 
+def head_sphere_in_head_frame(scenario: Scenario) -> np.ndarray:
+    """The head sphere's centre p_HC (3,) in the head frame: where ``person_head_sphere``
+    puts it relative to the scenario's nominal head."""
+    p_WC, _ = person_head_sphere(scenario)
+    X_WH0 = pose_matrix(scenario.head)
+    return X_WH0[:3, :3].T @ (p_WC - X_WH0[:3, 3])
+
+
 def head_sphere_centre_W(scenario: Scenario, X_WH=None) -> np.ndarray:
     """The head sphere's centre (3,) when the head frame is at ``X_WH`` (4×4; None: the
     scenario's nominal head, ``person_head_sphere``): the sphere keeps its place in the head
-    frame, as it has at the nominal head."""
-    p_WC, _ = person_head_sphere(scenario)
+    frame (``head_sphere_in_head_frame``)."""
     if X_WH is None:
-        return p_WC
-    X_WH0 = pose_matrix(scenario.head)
-    p_HC = X_WH0[:3, :3].T @ (p_WC - X_WH0[:3, 3])
+        return person_head_sphere(scenario)[0]
     X_WH = np.asarray(X_WH, dtype=float)
-    return X_WH[:3, :3] @ p_HC + X_WH[:3, 3]
+    return X_WH[:3, :3] @ head_sphere_in_head_frame(scenario) + X_WH[:3, 3]
 
 
 def object_poses(scenario: Scenario) -> dict[str, np.ndarray]:

@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-SCENARIOS = ("powdered_drink", "instant_coffee", "cleaning_sponge")
+from gaze_autonomy.autonomy.bench import SCENARIOS  # the bench's three scripts
 
 
 def dry_run(step_rad: float):
