@@ -382,8 +382,14 @@ class PrimitivePlanner:
 
     # --- building blocks ----------------------------------------------------------------------
     def _seeds(self, q_prev, q_start):
+        """IK seeds: the last point, the start, home and a perturbed last point, each once (a
+        seed met again is solved again to the same answer: callers often pass the start as
+        the last point, or home as both)."""
         rng = np.random.default_rng(self._rng_seed)
-        return np.vstack([q_prev, q_start, self.q_home, q_prev + rng.uniform(-0.5, 0.5, 7)])
+        seeds = np.vstack([q_prev, q_start, self.q_home, q_prev + rng.uniform(-0.5, 0.5, 7)])
+        first = [k for k in range(len(seeds))
+                 if not any(np.array_equal(seeds[k], seeds[j]) for j in range(k))]
+        return seeds[first]
 
     def _ik(self, scene, goal: IkGoal, q_prev, q_start, raise_on_fail=True, snopt=True):
         result = solve_ik(scene, goal, self._seeds(q_prev, q_start), snopt=snopt)
