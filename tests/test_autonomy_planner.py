@@ -474,6 +474,56 @@ def test_a_set_down_leaves_the_last_way_in_to_another_objects_grasp_free(cap_lif
     assert isinstance(reach, Plan), reach.reason
 
 
+def test_a_set_down_keeps_off_the_only_way_in_the_arm_can_take(cap_lifted):
+    """The closed loop's cleaning sponge (recogniser, operator seed 7, 32 s): the cap was set
+    down across the way in to the spray bottle's near grasp, and every later reach for the
+    bottle was refused (the gripper's coupling 5 mm into the cap). The bottle's far grasp,
+    which the arm cannot come in by, had counted as a way in left free. Only ways in the
+    empty gripper can take count: the cap goes elsewhere, and the bottle is reached after."""
+    import json
+    from pathlib import Path
+
+    planner, _ = cap_lifted
+    name = "cleaning_sponge_cap_set_down_across_bottle.json"
+    state = _loop_state(name)
+    gaze = np.array(json.loads((Path(__file__).parent / "data" / name).read_text())
+                    ["gaze_point_W"])
+    assert planner._ways_in(state, "spray_bottle_cap")["spray_bottle"] == ["grasp"]
+    way = planner._grasp_corridors(state, "spray_bottle_cap")["spray_bottle"]
+    # Where it had been set down (0.321, -0.113) is on that way in.
+    assert geo.polygon_distances(np.array([[0.321, -0.113]]), way[0])[0] == 0.0
+    plan = planner.plan(state, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+    assert isinstance(plan, Plan), plan.reason
+    assert geo.polygon_distances(plan.post.params["spot_W"][None], way[0])[0] > 0.0
+    after = planned_outcome(planner.world, state, plan)
+    reach = planner.plan(after, PrimitiveRequest("reach", "spray_bottle"))
+    assert isinstance(reach, Plan), reach.reason
+
+
+def test_a_reach_from_a_wound_wrist_unwinds_it_where_home_is_no_way(cap_lifted):
+    """The closed loop's cleaning sponge (intent, operator seed 4, 120 s) after the spray
+    bottle's set-down: joint 5 at 5.44 rad, no line to the cap's pre-grasp without a branch
+    jump, and from home the line passed the upper arm into the person's head keep-out; the
+    reach was refused every time and the run stalled. The wrist turns back a whole turn in
+    place, high over the table, and the line goes on from there."""
+    planner, _ = cap_lifted
+    wound = _loop_state("cleaning_sponge_cap_reach_wrist_wound.json")
+    plan = planner.plan(wound, PrimitiveRequest("reach", "spray_bottle_cap"))
+    assert isinstance(plan, Plan), plan.reason
+    transit = plan.stages[0].trajectory
+    ends = np.array([seg.at_time(seg.duration)[0] for seg in transit.segments])
+    assert not any(np.allclose(q, planner.q_home, atol=1e-6) for q in ends)
+    # One segment turns joint 5 a whole turn back; the gripper ends where it began.
+    starts = np.vstack([wound.q, ends[:-1]])
+    turned = np.flatnonzero(np.abs(np.abs(ends[:, 4] - starts[:, 4]) - 2 * np.pi) < 1e-6)
+    assert len(turned) == 1 and abs(ends[turned[0], 4]) < np.pi
+    scene = planner.world.scene("")
+    k = turned[0]
+    assert np.allclose(scene.X_WG(starts[k]), scene.X_WG(ends[k]), atol=1e-6)
+    assert check_limits(transit, planner.limits) == []
+    assert planned_outcome(planner.world, wound, plan).held == "spray_bottle_cap"
+
+
 def test_a_screw_with_the_cap_off_its_seat_inserts_it_first(cap_lifted):
     """The recipe's "screw" needs the cap inserted: a wrong trigger had done the insert early,
     the cap was set down off the bottle again, and the screw was refused for ever ("the
@@ -545,7 +595,8 @@ def _loop_state(name):
         q=np.array(d["q"]), held=d["held"],
         X_GO=None if d["X_GO"] is None else np.array(d["X_GO"]),
         gripper_width_m=d["gripper_width_m"], v=np.array(d.get("v", np.zeros(7))),
-        object_poses_W={k: np.array(v) for k, v in d["object_poses_W"].items()})
+        object_poses_W={k: np.array(v) for k, v in d["object_poses_W"].items()},
+        p_W_head=None if d.get("p_W_head") is None else np.array(d["p_W_head"]))
 
 
 def _refused_then_moved(planner, state, manipulation, reason, target):

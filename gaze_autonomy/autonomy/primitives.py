@@ -111,6 +111,10 @@ CHAIN_MAX_STEP_RAD = 1.0
 LIFT_STRICT_M = 0.06
 # A transit by the home posture first rises this much along a line (_transit_via_home).
 VIA_HOME_RISE_M = 0.15
+# A transit that unwinds the wrist first rises the first of these that clears the hand's
+# sweep (_transit_unwound): from the spray bottle's set-down (cleaning sponge, intent, seed 4)
+# the wrist's turn 15 cm up passed the hand 39.6 mm into the table; 30 cm up it clears.
+UNWIND_RISES_M = (0.30, VIA_HOME_RISE_M, 0.0)
 # ...and goes home in joint space: all joints at once, or where that passes into something,
 # the pitch joints first (2, 4 and 6, 0-based 1, 3, 5: the arm folds up off the table), then
 # the others. Stretched low over the table (the cleaning sponge, seed 1: joint 2 at -1.71 rad,
@@ -325,6 +329,8 @@ class PrimitivePlanner:
         # Clearances IK measured at its solutions, by (scene, q, pairs ignored): a path
         # through them need not ask SceneGraph again (kept for one plan).
         self._clearances: dict = {}
+        # The grasp frames each object can be come in by, per world (``_ways_in``).
+        self._ways_in_cache: dict = {}
         # A sphere joint 7's origin never leaves, and where that origin is in the grasp frame
         # (kinematics.reach_sphere): set-down spots beyond it are not tried.
         self.reach_centre_W, self.reach_radius_m, self.p_G_wrist = kinematics.reach_sphere(
@@ -674,19 +680,13 @@ class PrimitivePlanner:
                 try:
                     approach_traj, c2 = self._approach(scene, transit.final, X_pre, X_WF, frame)
                 except _Refuse as e:
-                    if self._by_home(transit):
-                        raise
                     # A straight transit may leave a continuous joint wound to its limit
-                    # (joint 5 at 2π), where the grasp cannot be met: by the home posture
-                    # the approach starts unwound (closed loop, cleaning sponge, the cap
-                    # set down beside the bottle).
-                    try:
-                        transit, c1 = self._transit_via_home(scene, snapshot, start, X_pre,
-                                                              frame)
-                        approach_traj, c2 = self._approach(scene, transit.final, X_pre, X_WF,
-                                                           frame)
-                    except _Refuse as e_home:
-                        raise _Refuse(f"{e}; via home: {e_home}") from None
+                    # (joint 5 at 2π), where the grasp cannot be met: by the home posture,
+                    # or unwound, the approach starts with room to turn (closed loop,
+                    # cleaning sponge, the cap set down beside the bottle).
+                    transit, c1, approach_traj, c2 = self._approach_unwound(
+                        scene, snapshot, start, X_pre, X_WF, frame, e,
+                        by_home=self._by_home(transit))
             except _Refuse as e:
                 reasons.append(f"{frame}: {e}")
                 continue
@@ -699,6 +699,22 @@ class PrimitivePlanner:
             return Plan(request, "", "", stages, PostCondition("grasped", target), 0,
                         min(c1, c2))
         raise _Refuse(f"reach {target}: " + "; ".join(reasons))
+
+    def _approach_unwound(self, scene, snapshot, start, X_pre, X_WF, frame, refused,
+                          by_home=False):
+        """Transit and approach where the approach from the transit first planned was
+        ``refused``: by the first of ``_transit_via_home`` (unless that transit went
+        ``by_home``) and ``_transit_unwound`` whose approach can be followed. Transit, its
+        clearance, approach, its clearance."""
+        reasons = [str(refused)]
+        routes = (("via home", self._transit_via_home), ("unwound", self._transit_unwound))
+        for name, route in routes[1:] if by_home else routes:
+            try:
+                transit, c1 = route(scene, snapshot, start, X_pre, frame)
+                return (transit, c1) + self._approach(scene, transit.final, X_pre, X_WF, frame)
+            except _Refuse as e:
+                reasons.append(f"{name}: {e}")
+        raise _Refuse("; ".join(reasons))
 
     def _approach(self, scene, at_pre: JointState, X_pre, X_WF, frame):
         """From the pre-grasp along the grasp frame's axis onto the grasp (IK every 2 cm,
@@ -727,10 +743,12 @@ class PrimitivePlanner:
             return self._line_routes(scene, snapshot, start, X_pre, frame)
         except _Refuse as e:
             reasons = [str(e)]
-        try:
-            return self._transit_via_home(scene, snapshot, start, X_pre, frame)
-        except _Refuse as e:
-            reasons.append(f"via home: {e}")
+        for name, route in (("via home", self._transit_via_home),
+                            ("unwound", self._transit_unwound)):
+            try:
+                return route(scene, snapshot, start, X_pre, frame)
+            except _Refuse as e:
+                reasons.append(f"{name}: {e}")
         raise _Refuse("transit: " + "; ".join(reasons))
 
     def _line_routes(self, scene, snapshot, start, X_pre, frame):
@@ -763,6 +781,54 @@ class PrimitivePlanner:
         return goals + self._pose_goals(f"pre-grasp {frame}", GRIPPER, line[-1:],
                                         TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD)
 
+    def _unwound(self, q) -> np.ndarray:
+        """``q`` with each continuous joint (a ±2π range) more than π from 0 a whole turn
+        nearer it: the same gripper pose, with room to turn either way."""
+        q = np.array(q, dtype=float)
+        turns = (self.limits.position_upper - self.limits.position_lower) > 2 * np.pi
+        wound = turns & (np.abs(q) > np.pi)
+        q[wound] -= 2 * np.pi * np.sign(q[wound])
+        return q
+
+    def _transit_unwound(self, scene, snapshot, start, X_pre, frame):
+        """Up the first of ``UNWIND_RISES_M`` that clears, each wound continuous joint a whole
+        turn back in joint space (``_unwound``: the gripper comes back to the same pose), then
+        the straight routes from there (``_line_routes``). A wrist wound toward 2π by a
+        set-down leaves no line to the next pre-grasp on its branch, and the way by home may
+        pass the elbow by the person's head: the cap's reach after the spray bottle's
+        set-down (cleaning sponge, intent, operator seed 4; joint 5 at 5.44 rad) was refused
+        every time, the upper arm 0.1 mm into the head's keep-out on the line from home.
+        Trajectory and clearance."""
+        if np.array_equal(self._unwound(start.q), start.q):
+            raise _Refuse("no joint is wound")
+        reasons = []
+        for rise in UNWIND_RISES_M:
+            try:
+                segments, clearances, state = self._rise(scene, start, frame, rise)
+                if np.array_equal(self._unwound(state.q), state.q):
+                    raise _Refuse("no joint is wound after the rise")
+                turn, c_turn = self._trajectory(scene, state, [self._unwound(state.q)],
+                                                label="transit unwind", transit=True)
+                out, c_line = self._line_routes(scene, snapshot, turn.final, X_pre, frame)
+                return (JointTrajectory(segments + turn.segments + out.segments),
+                        min(*clearances, c_turn, c_line))
+            except _Refuse as e:
+                reasons.append(f"rising {rise * 100:.0f} cm: {e}")
+        raise _Refuse("; ".join(reasons))
+
+    def _rise(self, scene, start, frame, rise):
+        """Up ``rise`` along a line of the empty gripper: segments, clearances, final state."""
+        if rise <= 0:
+            return [], [], start
+        X_now = scene.X_WG(start.q)
+        X_up = geo.translated(X_now, (0.0, 0.0, rise))
+        qs = self._ik_chain(scene, self._pose_goals(
+            f"transit {frame} up", GRIPPER, geo.interpolate_poses(X_now, X_up, 0.05)[1:],
+            TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD), start.q)
+        up, c = self._trajectory(scene, start, qs, smooth=True, label="transit up",
+                                 transit=True)
+        return list(up.segments), [c], up.final
+
     def _transit_via_home(self, scene, snapshot, start, X_pre, frame):
         """Up ``VIA_HOME_RISE_M`` along a line (or not, where that cannot be followed), back to
         the home posture in joint space (the empty gripper; to rest there), then the straight
@@ -780,18 +846,7 @@ class PrimitivePlanner:
         raise _Refuse("; ".join(reasons))
 
     def _via_home(self, scene, snapshot, start, X_pre, frame, rise):
-        segments, clearances, state = [], [], start
-        if rise > 0:
-            X_now = scene.X_WG(start.q)
-            X_up = geo.translated(X_now, (0.0, 0.0, rise))
-            qs = self._ik_chain(scene, self._pose_goals(
-                f"transit {frame} up", GRIPPER, geo.interpolate_poses(X_now, X_up, 0.05)[1:],
-                TRANSIT_CLEARANCE_M, tol_m=VIA_TOL_M, tol_rad=VIA_TOL_RAD), start.q)
-            up, c = self._trajectory(scene, start, qs, smooth=True, label="transit up",
-                                     transit=True)
-            segments += up.segments
-            clearances.append(c)
-            state = up.final
+        segments, clearances, state = self._rise(scene, start, frame, rise)
         home, c_home = self._joint_space_home(scene, state)
         segments += home.segments
         clearances.append(c_home)
@@ -1094,7 +1149,7 @@ class PrimitivePlanner:
         the arm's reach (0.82 m from its base), graspable from the release posture only, was
         refused at every later reach (cleaning sponge, intent, operator seed 4)."""
         released = {**snapshot.object_poses_W, held: X_WO}
-        empty = self.world.posed(WorldSnapshot(q_seed, released))
+        empty = self.world.posed(WorldSnapshot(q_seed, released, p_W_head=snapshot.p_W_head))
         for frame in geo.grasp_frame_names(held):
             X_pre = X_WO @ geo.frame_in_object(held, frame) @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
             goal = pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
@@ -1171,21 +1226,64 @@ class PrimitivePlanner:
                 break
         return spots
 
+    def _ways_in(self, snapshot, held) -> dict:
+        """Per other object, its grasp frames the empty gripper can come in by as things stand
+        (``held`` out of the way): the pre-grasp and the grasp solved from the home posture
+        (damped least squares). The spray bottle's far side grasp cannot be reached from the
+        arm's side; counted as a way in, it let the cap be set down across the near one, and
+        every later reach for the bottle was refused (cleaning sponge, recogniser, operator
+        seed 7: "approach grasp 1: clearance -5.0 mm", the gripper's coupling on the cap)."""
+        head = None if snapshot.p_W_head is None else np.asarray(snapshot.p_W_head, float)
+        key = (held, head.tobytes() if head is not None else b"",
+               tuple((n, np.asarray(X, float).tobytes())
+                     for n, X in sorted(snapshot.object_poses_W.items()) if n != held))
+        if key in self._ways_in_cache:  # the same world: a set-down refused and asked again
+            return self._ways_in_cache[key]
+        poses = {**snapshot.object_poses_W, held: geo.X(p=(0.0, 0.0, -10.0))}
+        empty = self.world.posed(WorldSnapshot(self.q_home, poses, p_W_head=head))
+        ways = {}
+        for name, X_WO in snapshot.object_poses_W.items():
+            if name == held:
+                continue
+            ways[name] = []
+            for frame in geo.grasp_frame_names(name):
+                X_WF = X_WO @ geo.frame_in_object(name, frame)
+                grasp = pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
+                                  tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M,
+                                  arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+                if not self._ik(empty, grasp, self.q_home, self.q_home,
+                                raise_on_fail=False).success:
+                    continue
+                for back in PRE_GRASP_CANDIDATES_M:  # as the reach tries them
+                    pre = pose_goal(f"pre-grasp {frame}", GRIPPER,
+                                    X_WF @ geo.X(p=(0.0, 0.0, -back)),
+                                    min_distance_m=TRANSIT_CLEARANCE_M,
+                                    tol_rad=PRE_GRASP_TOL_RAD,
+                                    arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+                    if self._ik(empty, pre, self.q_home, self.q_home,
+                                raise_on_fail=False).success:
+                        ways[name].append(frame)
+                        break
+        if len(self._ways_in_cache) >= 8:
+            self._ways_in_cache.clear()
+        self._ways_in_cache[key] = ways
+        return ways
+
     def _grasp_corridors(self, snapshot, held) -> dict:
         """Per other object, the outlines seen from above (convex, (K, 2) each) of the ways
-        the open gripper comes in to each of its grasp frames (``GRASP_CORRIDOR_HALF_M``),
-        where they come lower than ``held`` standing on the table reaches up."""
+        the open gripper comes in to each of its grasp frames it can come in by
+        (``_ways_in``; ``GRASP_CORRIDOR_HALF_M``), where they come lower than ``held``
+        standing on the table reaches up."""
         top_z = self.table_z + SET_DOWN_LIFT_M + float(np.ptp(geo.hull_vertices(held)[:, 2]))
         back = PRE_GRASP_M + float(np.linalg.norm(self.p_G_wrist))
         hx, hy = GRASP_CORRIDOR_HALF_M
         box_G = np.array([(x, y, z, 1.0) for x in (-hx, hx) for y in (-hy, hy)
                           for z in (-back, GRIPPER_FINGERTIP_BEYOND_PINCH_M)])
         corridors = {}
-        for name, X_WO in snapshot.object_poses_W.items():
-            if name == held:
-                continue
+        for name, frames in self._ways_in(snapshot, held).items():
+            X_WO = snapshot.object_poses_W[name]
             ways = []
-            for frame in geo.grasp_frame_names(name):
+            for frame in frames:
                 box_W = (X_WO @ geo.frame_in_object(name, frame) @ box_G.T).T[:, :3]
                 if np.min(box_W[:, 2]) < top_z:
                     ways.append(geo.hull_2d(box_W[:, :2]))
