@@ -480,6 +480,7 @@ def test_the_manipulation_just_done_is_renewed_when_the_next_act_there_is_anothe
     stir = ("manipulate", "mug")
     executor, context = _holding_spoon(parts, config, "mug", hint)
     monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a: there)
+    monkeypatch.setattr(executor._planner, "on_seat_now", lambda *a: False)
     drop = PrimitiveRecord("manipulate", "mug", "drop", "spoon", "done", True, "")
     state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({stir})),
                           records=(drop,))
@@ -492,6 +493,27 @@ def test_the_manipulation_just_done_is_renewed_when_the_next_act_there_is_anothe
     executing = replace(state, modes=replace(state.modes, mode=Mode.EXECUTING))
     assert not executor._renewed(
         context, executing, snapshot_of(executor, context, executing), {stir: 0.9}, "spoon")
+
+
+@pytest.mark.parametrize("on_seat, renewed", [(True, True), (False, False)])
+def test_a_cap_act_just_done_is_renewed_when_the_next_is_done_on_its_seat(
+        parts, monkeypatch, on_seat, renewed):
+    """The cap's insert done, "manipulate spray_bottle" high for the screw: renewed when the
+    planner says the next act is done on the seat with the cap seated (``on_seat_now``,
+    scripted here; the planner's own judgement is tested in test_autonomy_planner.py)."""
+    from gaze_autonomy.autonomy.executor import ExecutorState, PrimitiveRecord
+    from gaze_autonomy.autonomy.modes import ModeState
+
+    screw = ("manipulate", "mug")  # the pair's name is the planner's business here
+    executor, context = _holding_spoon(parts, CONFIG, "mug", "mug=screw;pitcher=none")
+    monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a: False)
+    monkeypatch.setattr(executor._planner, "on_seat_now", lambda *a: on_seat)
+    insert = PrimitiveRecord("manipulate", "mug", "insert", "spoon", "done", True, "")
+    state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({screw})),
+                          records=(insert,))
+    out = executor._renewed(context, state, snapshot_of(executor, context, state),
+                            {screw: 0.9}, "spoon")
+    assert out == (frozenset({screw}) if renewed else frozenset())
 
 
 def test_plans_keep_out_of_the_head_where_the_head_pose_input_has_it(parts):

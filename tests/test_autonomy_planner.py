@@ -524,6 +524,23 @@ def test_a_reach_from_a_wound_wrist_unwinds_it_where_home_is_no_way(cap_lifted):
     assert planned_outcome(planner.world, wound, plan).held == "spray_bottle_cap"
 
 
+def test_the_screw_after_the_insert_is_done_on_the_seat_and_the_insert_is_not(cap_lifted):
+    """``on_seat_now`` (the executor renews a spent "manipulate spray_bottle" by it): after
+    the insert the cap is seated and the screw is done there; with the cap lifted off the
+    next act is the insert, which is not done on the seat."""
+    planner, lifted = cap_lifted
+    hint = "spray_bottle=insert,screw;mug=none;sponge=none"
+    request = PrimitiveRequest("manipulate", "spray_bottle", hint)
+    assert not planner.on_seat_now(lifted, request)
+    insert = planner.plan(lifted, request)
+    assert isinstance(insert, Plan) and insert.subverb == "insert", insert
+    seated = planned_outcome(planner.world, lifted, insert)
+    assert planner.subverb_now(seated, request) == "screw"
+    assert planner.on_seat_now(seated, request)
+    assert not planner.on_seat_now(seated, PrimitiveRequest("manipulate", "mug", hint))
+    assert not planner.on_seat_now(seated, PrimitiveRequest("move", "spray_bottle", hint))
+
+
 def test_a_screw_with_the_cap_off_its_seat_inserts_it_first(cap_lifted):
     """The recipe's "screw" needs the cap inserted: a wrong trigger had done the insert early,
     the cap was set down off the bottle again, and the screw was refused for ever ("the

@@ -384,9 +384,12 @@ class PrimitiveExecutor(LeafSystem):
                  held: str) -> frozenset:
         """With ``renew_in_place``: the spent pair of the manipulation last done, when the
         recipe's next act on its target (the subverb hint's first there) is another one, done
-        where the held object already is (``PrimitivePlanner.done_in_place_now``): the mug's
-        stir after the second drop, the pitcher's scoop after its stir. The recogniser says
-        "manipulate mug" throughout, so the pair never fell below the band and stayed spent.
+        where the held object already is (``PrimitivePlanner.done_in_place_now``; a lid's or
+        cap's on its seat, ``on_seat_now``): the mug's stir after the second drop, the
+        pitcher's scoop after its stir, the cap's screw after its insert. The recogniser says
+        "manipulate mug" throughout, so the pair never fell below the band and stayed spent
+        (the screw: "manipulate spray_bottle" at 0.5-1.0 for 30 s after the insert, until the
+        operator gave it up; cleaning sponge, recogniser, operator seed 7).
         The same act again (a drop, then another drop that needs a scoop first) stays spent.
         Judged only while the pair is spent, waiting and at or above the threshold."""
         modes = state.modes
@@ -404,7 +407,8 @@ class PrimitiveExecutor(LeafSystem):
         if next_act in ("", NO_SUBVERB_LEFT, last.subverb):
             return frozenset()
         request = PrimitiveRequest("manipulate", last.target, hint)
-        if not self._planner.done_in_place_now(snapshot(), request):
+        if not (self._planner.done_in_place_now(snapshot(), request)
+                or self._planner.on_seat_now(snapshot(), request)):
             return frozenset()
         return frozenset({key})
 

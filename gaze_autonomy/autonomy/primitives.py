@@ -1349,6 +1349,19 @@ class PrimitivePlanner:
         ``move_comes_first``), can be done now: its subverb chosen and the object there."""
         return self._at_target(snapshot, request) is True
 
+    def on_seat_now(self, snapshot: WorldSnapshot, request: PrimitiveRequest) -> bool:
+        """Whether ``request``, a manipulation of the container the held lid or cap fits on,
+        can be done now where it is: the act it would be planned with (``subverb_now``) is
+        one done with the lid on its seat (``held_seated``) and the lid is seated there. The
+        cap's screw right after its insert, the lift right after the unscrew."""
+        held, target = snapshot.held, request.target
+        if (request.verb != "manipulate" or not held or target not in snapshot.object_poses_W
+                or object_spec(held).fits_on != target):
+            return False
+        subverb = self.subverb_now(snapshot, request)
+        when = {r.name: r.when for r in self.affordances.subverbs(held, target)}
+        return when.get(subverb) == "held_seated" and self._seated(snapshot, held, target)
+
     def _at_target(self, snapshot, request):
         """For a manipulation done where a move leaves the held object: whether the object is
         there (True / False); None where that does not apply or it would be refused anyway."""
