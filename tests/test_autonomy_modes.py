@@ -1,6 +1,7 @@
 """The executor's mode machine on scripted probability streams (a pure function, no Drake)."""
 
 import math
+from dataclasses import replace
 
 from gaze_autonomy.autonomy.config import ExecutorConfig
 from gaze_autonomy.autonomy.modes import Mode, ModeInputs, ModeState, advance
@@ -81,6 +82,31 @@ def test_confirm_required_waits_in_armed_until_confirm():
     assert modes(run(stream, config))[-1] == Mode.ARMED
     stream += [(1.0, {REACH_SPOON: 0.9}, {"confirm": True})]
     assert run(stream, config)[-1].mode == Mode.PLANNING
+
+
+def test_a_pair_shown_for_the_confirm_stays_shown_for_the_hold_through_a_dip():
+    """Cleaning sponge, recogniser with the confirm, operator seed 5: "move mug" armed for
+    0.1 s at a time as its probability flickered round the threshold, and was never answered
+    while the person wanted it for 31 s. Shown, a pair stays armed ``confirm_hold_s`` through
+    a dip and a pair passing it, so a confirm after the reaction time plans it; after the
+    hold the dip disarms it; a veto ends it at once; without the confirm the dip disarms."""
+    config = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15, confirm_required=True,
+                            confirm_hold_s=1.0)
+    armed = steady(REACH_SPOON, 0.9, 0.0, 0.25)
+    assert run(armed, config)[-1].mode == Mode.ARMED
+    dip = armed + steady(REACH_SPOON, 0.2, 0.25, 0.5) + steady(REACH_MUG, 0.9, 0.5, 0.7)
+    states = run(dip, config)
+    assert all(s.mode == Mode.ARMED and s.candidate == REACH_SPOON for s in states[20:])
+    confirmed = run(dip + [(0.7, {REACH_MUG: 0.9}, {"confirm": True})], config)[-1]
+    assert confirmed.mode == Mode.PLANNING and confirmed.active == REACH_SPOON
+    late = dip + steady(REACH_SPOON, 0.2, 0.7, 1.3)
+    assert run(late, config)[-1].candidate != REACH_SPOON
+    vetoed = run(dip[:30] + [(0.3, {REACH_SPOON: 0.2}, {"veto": True})], config)[-1]
+    assert vetoed.mode == Mode.IDLE and REACH_SPOON in vetoed.vetoed
+    no_hold = run(dip[:30], replace(config, confirm_hold_s=0.0))[-1]
+    assert no_hold.mode == Mode.IDLE
+    shipped = ExecutorConfig(threshold=0.6, dwell_s=0.2, hysteresis=0.15)  # no confirm
+    assert run(armed + steady(REACH_SPOON, 0.2, 0.25, 0.3), shipped)[-1].mode != Mode.ARMED
 
 
 def test_a_confirm_held_from_before_a_pair_armed_does_not_confirm_it():

@@ -787,6 +787,45 @@ def test_the_same_pair_proposed_for_the_next_primitive_is_confirmed_again(statio
     assert again, "the scoop's proposal (the same pair) was not confirmed"
 
 
+def test_the_move_to_the_wanted_manipulations_target_is_confirmed_unless_there(station):
+    """Confirm mode (cleaning sponge, recogniser, operator seed 5): past its patience for
+    "move mug" the operator wanted the pour and refused every "move mug" proposed, which the
+    pour needs first (64 vetoes, the run stalled). The move of the held object to the target
+    of the manipulation wanted is confirmed; with the object already over the target it is
+    refused (a move there again would only take it out and back)."""
+    w = HandWorld(station)
+    stir = 5
+    assert w.operator.setup.primitives[stir].subverb == "stir"
+    move = [float(VERBS.index("move")), float(w.column("pitcher"))]
+    w.held = w.handles.object_index("spoon")
+    w.skip_to(stir)
+    X_away = RigidTransform(w.X_WO["pitcher"].rotation(),
+                            w.X_WO["pitcher"].translation() + [0.0, -0.25, 0.15])
+    w.put("spoon", X_away)
+    w.operator.GetInputPort("proposal").FixValue(w.context, move)
+    t0 = w.context.get_time()
+    samples = w.run(t0 + 1.5)
+    assert [s for s in samples if s["buttons"][0] > 0], "the move first was not confirmed"
+    assert not [s for s in samples if s["buttons"][1] > 0]
+    # Its bowl in the pitcher: there.
+    from gaze_autonomy.human.world_view import arrived, working_point_W
+
+    w.put("spoon", lifted(w.X_WO["pitcher"], 0.05))
+    w.operator.GetInputPort("proposal").FixValue(w.context, [math.nan, math.nan])
+    w.run(w.context.get_time() + 0.1)
+    bowl = working_point_W(w.state.previous_view, "spoon", "stir")
+    shift = w.X_WO["pitcher"].translation() - bowl
+    w.put("spoon", RigidTransform(w.X_WO["spoon"].rotation(),
+                                  w.X_WO["spoon"].translation() + [shift[0], shift[1], 0.0]))
+    w.run(w.context.get_time() + 2.0)
+    assert arrived(w.state.previous_view, "spoon", "pitcher", w.operator.setup.primitives[stir])
+    w.operator.GetInputPort("proposal").FixValue(w.context, move)
+    t1 = w.context.get_time()
+    samples = w.run(t1 + 1.5)
+    assert [s for s in samples if s["buttons"][1] > 0], "the move there again was not refused"
+    assert not [s for s in samples if s["buttons"][0] > 0 and s["t"] > t1 + 0.1]
+
+
 def test_a_press_answers_only_the_proposal_still_shown(station):
     """Confirm mode (instant coffee, recogniser, seed 0): a proposal replaced before the
     operator's reaction time had passed was answered anyway, the confirm meant for

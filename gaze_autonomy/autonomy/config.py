@@ -37,6 +37,10 @@ class ExecutorConfig:
     # without a veto (the implicit interface asks "this one?" once it has been wrong twice).
     confirm_after_vetoes: int = 0
     confirm_window_s: float = 30.0
+    # While an armed pair waits for the confirm it stays shown at least this long (s), through
+    # dips of its probability and pairs passing it: the operator answers what is shown after
+    # a reaction time (0.25-0.6 s), and a proposal gone before that is not answered.
+    confirm_hold_s: float = 1.0
     period_s: float = 0.01
     allow_retarget: bool = True
     # After a veto the vetoed pair counts as 0 and the others are renormalised
@@ -180,7 +184,8 @@ def validate_executor_config(config: ExecutorConfig, source: str = "<config>") -
     if not isinstance(config.confirm_after_vetoes, int) or config.confirm_after_vetoes < 0:
         fail("confirm_after_vetoes", f"is {config.confirm_after_vetoes!r}; expected an integer "
              ">= 0 (0: never)")
-    for key in ("dwell_s", "veto_release_s", "veto_max_s", "confirm_window_s", "settle_s"):
+    for key in ("dwell_s", "veto_release_s", "veto_max_s", "confirm_window_s", "settle_s",
+                "confirm_hold_s"):
         if getattr(config, key) < 0:
             fail(key, f"is {getattr(config, key)}; expected >= 0")
     if not 0.0 < config.joint_velocity_fraction <= 1.0:

@@ -41,7 +41,10 @@ abort: a veto wants the next most likely pair at once.
 
 In confirm mode an armed pair is planned on a press of the confirm button that begins while
 it is armed: a press held from before it armed was for what was shown before it
-(``ModeState.confirm_held``).
+(``ModeState.confirm_held``). Waiting for the confirm it stays armed (shown) for
+``confirm_hold_s`` at least, through a dip below threshold - hysteresis or another pair passing
+it (not a veto or a stop): a proposal withdrawn before the operator's reaction time is never
+answered.
 
 A spent pair the executor says is a new act (``ModeInputs.renewed``: the manipulation just done
 when its target's next act is another one, done where the held object is) is spent no more.
@@ -100,6 +103,8 @@ class ModeState:
     confirm_until_s: float = -math.inf
     # When the last primitive was done (s): no pair starts to dwell for settle_s after it.
     done_at_s: float = -math.inf
+    # When the pair now armed armed (s): waiting for a confirm it stays shown confirm_hold_s.
+    armed_at_s: float = -math.inf
     # Whether the confirm button has been down since the armed pair armed without a release:
     # a press that began before it armed is not for it.
     confirm_held: bool = False
@@ -283,7 +288,14 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
                            reason="veto pressed" if inputs.veto else "stop pressed")
             return _with_veto(idle, t, config) if inputs.veto else idle
         if tracked.candidate != state.candidate:
-            return replace(tracked, mode=Mode.IDLE, confirm_held=False)
+            shown = (needs_confirm(state, t, config)
+                     and t - state.armed_at_s < config.confirm_hold_s - 1e-9
+                     and state.candidate not in tracked.vetoed)
+            if not shown:
+                return replace(tracked, mode=Mode.IDLE, confirm_held=False)
+            # Still shown: the operator may not have answered yet.
+            tracked = replace(tracked, candidate=state.candidate,
+                              candidate_since_s=state.candidate_since_s)
         # A confirm counts from a press that begins while the pair is armed (shown): one
         # held from before is for what was shown before (a confirm meant for "manipulate
         # coffee_can" planned the "set down" armed 0.4 s after it at once).
@@ -308,5 +320,5 @@ def advance(state: ModeState, inputs: ModeInputs, config: ExecutorConfig) -> Mod
         tracked = replace(tracked, candidate_since_s=settled_s)
     if (tracked.candidate is not None
             and t - tracked.candidate_since_s >= config.dwell_s - 1e-9):
-        return replace(tracked, mode=Mode.ARMED, confirm_held=inputs.confirm)
+        return replace(tracked, mode=Mode.ARMED, confirm_held=inputs.confirm, armed_at_s=t)
     return tracked

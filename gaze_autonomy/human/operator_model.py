@@ -97,6 +97,7 @@ from gaze_autonomy.human.workspace import Workspace, frame_pose
 from gaze_autonomy.human.world_view import (
     Progress,
     WorldView,
+    arrived,
     carried_off,
     primitive_done,
     receded_after_veto,
@@ -409,6 +410,19 @@ def intended_primitive(setup: OperatorSetup, state: OperatorState, view: WorldVi
     return Primitive(verb="reach", target=needs), True
 
 
+def _move_first(prim: Primitive, seen: tuple, view, setup: OperatorSetup) -> bool:
+    """Whether the proposal ``seen`` (verb, column) is the move of the held object to the
+    target of the manipulation ``prim`` the operator wants, the object not there yet (as the
+    operator judges a move done, ``world_view.arrived``): its evident first step. Past its
+    patience for "move mug" the operator wanted the pour and refused every "move mug" then
+    proposed, which the pour needs first (cleaning sponge, recogniser with the confirm,
+    operator seed 5: 64 vetoes, stalled at 5/16). Already there, a move would only take it
+    out and back, and is refused."""
+    if prim.verb != "manipulate" or seen != (VERBS.index("move"), setup.column(prim.target)):
+        return False
+    return not arrived(view, prim.held, prim.target, prim)
+
+
 def _next_of(setup: OperatorSetup, state: OperatorState) -> Primitive | None:
     i = state.index + 1
     return setup.primitives[i] if i < len(setup.primitives) else None
@@ -538,10 +552,9 @@ def _update_buttons(setup, state, prim, view, t_s, proposal, rng, eye_W) -> None
         if seen != state.proposal_seen:
             state.proposal_seen = seen
             state.proposal_since_s = t_s
-            wanted = prim is not None and seen == (
-                VERBS.index(prim.verb),
-                setup.column(prim.target),
-            )
+            wanted = prim is not None and (
+                seen == (VERBS.index(prim.verb), setup.column(prim.target))
+                or _move_first(prim, seen, view, setup))
             if wanted:
                 state.confirm_at_s = t_s + reaction
                 state.confirm_for = seen

@@ -21,6 +21,12 @@ confirm_required: false
 # docs/studies/loop_trigger/executor_escalate.yaml turns it on (2 vetoes, 30 s).
 confirm_after_vetoes: 0
 confirm_window_s: 30.0
+# While an armed pair waits for the confirm it stays shown at least this long (s), through dips
+# of its probability and pairs passing it: the operator answers what is shown after a reaction
+# time (0.25-0.6 s). Withdrawn at the first dip, "move mug" was shown for 0.1 s at a time and
+# never answered while the person wanted it for 31 s (cleaning sponge, recogniser with the
+# confirm, operator seed 5, after the bottle's reach).
+confirm_hold_s: 1.0
 # The executor's periodic update (s): a veto or stop acts within one period.
 period_s: 0.01
 # A reach may be retargeted while it is still in its approach transit.
