@@ -500,6 +500,36 @@ def test_a_set_down_keeps_off_the_only_way_in_the_arm_can_take(cap_lifted):
     assert isinstance(reach, Plan), reach.reason
 
 
+def test_a_grasp_the_strict_tolerance_misses_is_met_within_the_loose_one(cap_lifted):
+    """The closed loop's cleaning sponge (intent, operator seed 9): the cap's unscrew turned the
+    spray bottle 12.7° and its grasp could be met 3.15° off at best; every reach for it was
+    refused by 2.7 mrad over GRASP_TOL_RAD. Where no approach meets the strict tolerance, the
+    grasp within GRASP_LOOSE_TOL_RAD is planned."""
+    import json
+    from pathlib import Path
+
+    from gaze_autonomy.autonomy.primitives import GRASP_LOOSE_TOL_RAD, GRASP_TOL_RAD
+
+    planner, _ = cap_lifted
+    name = "cleaning_sponge_cap_set_down_bottle_turned.json"
+    state = _loop_state(name)
+    assert np.degrees(abs(geo.yaw_rad(state.object_poses_W["spray_bottle"]))) > 12.0
+    gaze = np.array(json.loads((Path(__file__).parent / "data" / name).read_text())
+                    ["gaze_point_W"])
+    set_down = planner.plan(state, PrimitiveRequest("set_down", "table", gaze_point_W=gaze))
+    assert isinstance(set_down, Plan), set_down.reason
+    after = planned_outcome(planner.world, state, set_down)
+    reach = planner.plan(after, PrimitiveRequest("reach", "spray_bottle"))
+    assert isinstance(reach, Plan), reach.reason
+    q = reach.stages[1].trajectory.final.q  # the approach's end: the grasp
+    scene = planner.world.scene("")
+    X_WG = scene.X_WG(q)
+    X_WF = after.object_poses_W["spray_bottle"] @ geo.frame_in_object("spray_bottle", "grasp")
+    R = X_WF[:3, :3].T @ X_WG[:3, :3]
+    angle = np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+    assert GRASP_TOL_RAD < angle <= GRASP_LOOSE_TOL_RAD + 1e-6
+
+
 def test_a_reach_from_a_wound_wrist_unwinds_it_where_home_is_no_way(cap_lifted):
     """The closed loop's cleaning sponge (intent, operator seed 4, 120 s) after the spray
     bottle's set-down: joint 5 at 5.44 rad, no line to the cap's pre-grasp without a branch

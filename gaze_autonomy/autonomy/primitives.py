@@ -72,6 +72,11 @@ PRE_GRASP_CANDIDATES_M = (PRE_GRASP_M, 0.05)
 # grasp controller attaches within 20°; the approach converges on the frame).
 PRE_GRASP_TOL_RAD = np.deg2rad(5.0)
 GRASP_TOL_RAD = np.deg2rad(3.0)
+# ... and where no approach meets that, one within this (still well inside the controller's
+# 20°): the spray bottle turned 12.7° by the cap's unscrew could be grasped 3.15° off its
+# frame at best, and every reach for it was refused by 2.7 mrad (cleaning sponge, intent,
+# operator seed 9).
+GRASP_LOOSE_TOL_RAD = np.deg2rad(6.0)
 TRANSIT_RISE_M = 0.12       # a reach transit's detour height when the direct line fails
 # ... and where 12 cm up does not clear what stands on the way (a 24 cm pitcher between a lid
 # set down behind it and the spoon: the fingers grazed its rim between the vias), the detour at
@@ -720,14 +725,20 @@ class PrimitivePlanner:
         """From the pre-grasp along the grasp frame's axis onto the grasp (IK every 2 cm,
         the grasp itself within GRASP_TOL_RAD). Trajectory and clearance."""
         line = geo.interpolate_poses(X_pre, X_WF, 0.02)
-        approach = self._ik_chain(scene, self._pose_goals(
-            f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
-            tol_rad=PRE_GRASP_TOL_RAD) + [
-            pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
-                      tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M,
-                      arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)],
-            at_pre.q)
-        return self._trajectory(scene, at_pre, approach, smooth=True, label="approach")
+        vias = self._pose_goals(f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
+                                tol_rad=PRE_GRASP_TOL_RAD)
+        strict = None
+        for tol in (GRASP_TOL_RAD, GRASP_LOOSE_TOL_RAD):  # the loose one where strict fails
+            grasp = pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001, tol_rad=tol,
+                              min_distance_m=CONTACT_CLEARANCE_M,
+                              arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+            try:
+                approach = self._ik_chain(scene, vias + [grasp], at_pre.q)
+            except _Refuse as e:
+                strict = strict or e
+                continue
+            return self._trajectory(scene, at_pre, approach, smooth=True, label="approach")
+        raise strict
 
     def _by_home(self, trajectory) -> bool:
         """Whether ``trajectory`` rests at the home posture on its way (_transit_via_home)."""
@@ -1249,7 +1260,8 @@ class PrimitivePlanner:
             for frame in geo.grasp_frame_names(name):
                 X_WF = X_WO @ geo.frame_in_object(name, frame)
                 grasp = pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
-                                  tol_rad=GRASP_TOL_RAD, min_distance_m=CONTACT_CLEARANCE_M,
+                                  tol_rad=GRASP_LOOSE_TOL_RAD,
+                                  min_distance_m=CONTACT_CLEARANCE_M,
                                   arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
                 if not self._ik(empty, grasp, self.q_home, self.q_home,
                                 raise_on_fail=False).success:
