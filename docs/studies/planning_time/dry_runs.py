@@ -7,6 +7,9 @@ clearance) are printed beside the first setting's, with the CPU-time median and 
 
     python docs/studies/planning_time/dry_runs.py --step-rad 0.015,0.03 [--repeats 2]
 
+Across commits: ``--rows FILE`` writes the first setting's plans (no CPU times) as
+tab-separated rows, one per primitive, for ``diff`` against the same file from another checkout.
+
 Settings run interleaved (a, b, b, a, ...) so a loaded machine's drift falls on both.
 """
 
@@ -18,7 +21,8 @@ from gaze_autonomy.autonomy.bench import SCENARIOS  # the bench's three scripts
 
 
 def dry_run(step_rad: float):
-    """[(scenario, primitive, duration_s, ik_goals, clearance_mm, cpu_ms)] for one setting."""
+    """[(scenario, primitive, duration_s, ik_goals, clearance_mm, cpu_ms, spot)] for one
+    setting (spot: a set-down's (x, y) on the table, else None)."""
     import gaze_autonomy.autonomy.primitives as P
     from gaze_autonomy.autonomy.commands import scenario_intent
     from gaze_autonomy.autonomy.execute import dry_run as plan_ahead
@@ -31,11 +35,13 @@ def dry_run(step_rad: float):
             step, plan = dry.step, dry.result
             label = f"{step.verb} {step.target} {step.subverb}".strip()
             if not isinstance(plan, P.Plan):
-                rows.append((name, label, float("nan"), 0, float("nan"), dry.cpu_ms))
+                rows.append((name, label, float("nan"), 0, float("nan"), dry.cpu_ms, None))
                 continue
             duration = sum(s.trajectory.duration for s in plan.stages if s.trajectory)
+            spot = plan.post.params.get("spot_W")
             rows.append((name, label, round(duration, 3), plan.ik_goals,
-                         round(plan.min_clearance_m * 1e3, 3), dry.cpu_ms))
+                         round(plan.min_clearance_m * 1e3, 3), dry.cpu_ms,
+                         None if spot is None else tuple(round(float(v), 4) for v in spot)))
     return rows
 
 
@@ -44,6 +50,7 @@ def main():
     parser.add_argument("--step-rad", default="0.015,0.03",
                         help="comma list of path check spacings (PATH_CHECK_STEP_RAD)")
     parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--rows", help="write the first setting's plans here (TSV)")
     args = parser.parse_args()
     settings = [float(s) for s in args.step_rad.split(",")]
     order = []
@@ -53,6 +60,13 @@ def main():
     for s in order:
         runs[s].append(dry_run(s))
     reference = runs[settings[0]][0]
+    if args.rows:
+        from pathlib import Path
+
+        from gaze_autonomy.io_atomic import write_text_atomic
+
+        write_text_atomic(Path(args.rows), "".join(
+            "\t".join(str(v) for v in (*row[:5], row[6])) + "\n" for row in reference), "--rows")
     for s in settings:
         rows = runs[s][0]
         same = [a[:5] == b[:5] for a, b in zip(reference, rows, strict=False)]
