@@ -462,58 +462,44 @@ def test_a_move_to_where_the_held_object_is_for_its_next_act_counts_for_the_act(
         assert {k: v for k, v in out.items() if v > 0.5} == expected
 
 
-@pytest.mark.parametrize("hint, there, config, renewed", [
-    ("mug=stir;pitcher=none", True, CONFIG, True),        # the stir next, the spoon in the mug
-    ("mug=stir;pitcher=none", False, CONFIG, False),      # ... not there: the move comes first
-    ("mug=drop,stir;pitcher=none", True, CONFIG, False),  # the same act again: a scoop first
-    ("mug=none;pitcher=none", True, CONFIG, False),       # nothing left on the mug
-    ("mug=stir;pitcher=none", True, replace(CONFIG, renew_in_place=False), False),
+@pytest.mark.parametrize("hint, last, there, on_seat, config, renewed", [
+    ("mug=stir;pitcher=none", "drop", True, False, CONFIG, True),  # the stir next, in the mug
+    ("mug=stir;pitcher=none", "drop", False, False, CONFIG, False),  # not there: move first
+    ("mug=drop,stir;pitcher=none", "drop", True, False, CONFIG, False),  # again: scoop first
+    ("mug=none;pitcher=none", "drop", True, False, CONFIG, False),  # nothing left on the mug
+    ("mug=stir;pitcher=none", "drop", True, False, replace(CONFIG, renew_in_place=False),
+     False),
+    # A cap's act done on its seat (the screw after the insert; the pair's name is the
+    # planner's business here, the fixture holds a spoon).
+    ("mug=screw;pitcher=none", "insert", False, True, CONFIG, True),
+    ("mug=screw;pitcher=none", "insert", False, False, CONFIG, False),
 ])
 def test_the_manipulation_just_done_is_renewed_when_the_next_act_there_is_another(
-        parts, monkeypatch, hint, there, config, renewed):
+        parts, monkeypatch, hint, last, there, on_seat, config, renewed):
     """The drop into the mug done, "manipulate mug" high for the stir: the executor renews the
     spent pair (it may fire again) only when the recipe's next act on the mug is another one
-    and the spoon is where it is done (the planner's judgement, scripted here)."""
+    and the spoon is where it is done, or a cap's next act is done on its seat with the cap
+    seated (the planner's judgements, ``done_in_place_now`` and ``on_seat_now``, scripted
+    here; the planner's own are tested in test_autonomy_planner.py)."""
     from gaze_autonomy.autonomy.executor import ExecutorState, PrimitiveRecord
     from gaze_autonomy.autonomy.modes import ModeState
 
-    stir = ("manipulate", "mug")
+    pair = ("manipulate", "mug")
     executor, context = _holding_spoon(parts, config, "mug", hint)
     monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a: there)
-    monkeypatch.setattr(executor._planner, "on_seat_now", lambda *a: False)
-    drop = PrimitiveRecord("manipulate", "mug", "drop", "spoon", "done", True, "")
-    state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({stir})),
-                          records=(drop,))
+    monkeypatch.setattr(executor._planner, "on_seat_now", lambda *a: on_seat)
+    done = PrimitiveRecord("manipulate", "mug", last, "spoon", "done", True, "")
+    state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({pair})),
+                          records=(done,))
     out = executor._renewed(context, state, snapshot_of(executor, context, state),
-                           {stir: 0.9}, "spoon")
-    assert out == (frozenset({stir}) if renewed else frozenset())
+                            {pair: 0.9}, "spoon")
+    assert out == (frozenset({pair}) if renewed else frozenset())
     # Never while the pair is low (it is released anyway), nor while executing.
     assert not executor._renewed(context, state, snapshot_of(executor, context, state),
-                                  {stir: 0.2}, "spoon")
+                                  {pair: 0.2}, "spoon")
     executing = replace(state, modes=replace(state.modes, mode=Mode.EXECUTING))
     assert not executor._renewed(
-        context, executing, snapshot_of(executor, context, executing), {stir: 0.9}, "spoon")
-
-
-@pytest.mark.parametrize("on_seat, renewed", [(True, True), (False, False)])
-def test_a_cap_act_just_done_is_renewed_when_the_next_is_done_on_its_seat(
-        parts, monkeypatch, on_seat, renewed):
-    """The cap's insert done, "manipulate spray_bottle" high for the screw: renewed when the
-    planner says the next act is done on the seat with the cap seated (``on_seat_now``,
-    scripted here; the planner's own judgement is tested in test_autonomy_planner.py)."""
-    from gaze_autonomy.autonomy.executor import ExecutorState, PrimitiveRecord
-    from gaze_autonomy.autonomy.modes import ModeState
-
-    screw = ("manipulate", "mug")  # the pair's name is the planner's business here
-    executor, context = _holding_spoon(parts, CONFIG, "mug", "mug=screw;pitcher=none")
-    monkeypatch.setattr(executor._planner, "done_in_place_now", lambda *a: False)
-    monkeypatch.setattr(executor._planner, "on_seat_now", lambda *a: on_seat)
-    insert = PrimitiveRecord("manipulate", "mug", "insert", "spoon", "done", True, "")
-    state = ExecutorState(modes=ModeState(mode=Mode.DONE, spent=frozenset({screw})),
-                          records=(insert,))
-    out = executor._renewed(context, state, snapshot_of(executor, context, state),
-                            {screw: 0.9}, "spoon")
-    assert out == (frozenset({screw}) if renewed else frozenset())
+        context, executing, snapshot_of(executor, context, executing), {pair: 0.9}, "spoon")
 
 
 def test_plans_keep_out_of_the_head_where_the_head_pose_input_has_it(parts):
