@@ -326,6 +326,8 @@ class PrimitivePlanner:
         config = config or ExecutorConfig()
         self.max_tool_speed_m_s = config.max_tool_speed_m_s
         self.limits = limits or executor_limits(config)
+        # The joints that may turn more than once (a ±2π range: 1, 3, 5, 7).
+        self._turns = (self.limits.position_upper - self.limits.position_lower) > 2 * np.pi
         self.q_home = np.asarray(world.scenario.q_home_rad, dtype=float)
         self.table_z = float(world.scenario.table.xyz[2])
         self.table_center = np.asarray(world.scenario.table.xyz[:2], dtype=float)
@@ -418,12 +420,11 @@ class PrimitivePlanner:
         """IK of each goal of a line, each seeded by the last solution; refused where a
         point can only be reached on another branch (``CHAIN_MAX_STEP_RAD``)."""
         qs, q_prev = [], np.asarray(q_start, dtype=float)
-        turns = (self.limits.position_upper - self.limits.position_lower) > 2 * np.pi
         for goal in goals:
             q = self._ik(scene, goal, q_prev, q_start).q
             step = np.abs(q - q_prev)
             if not scene.held:  # an empty gripper's wrist may unwind a whole turn
-                unwound = turns & (np.abs(step - 2 * np.pi) <= CHAIN_MAX_STEP_RAD)
+                unwound = self._turns & (np.abs(step - 2 * np.pi) <= CHAIN_MAX_STEP_RAD)
                 step = np.where(unwound, np.abs(step - 2 * np.pi), step)
             if np.max(step) > CHAIN_MAX_STEP_RAD:
                 j = int(np.argmax(step))
@@ -457,6 +458,20 @@ class PrimitivePlanner:
                 return self._ik_chain(scene, goals, q_start)
             except _Refuse:
                 raise strict from None
+
+    @staticmethod
+    def _pre_grasp_goal(frame, X_pre):
+        """The empty gripper at a grasp frame's pre-grasp pose (the transit's clearance)."""
+        return pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
+                         min_distance_m=TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD,
+                         arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+
+    @staticmethod
+    def _grasp_goal(frame, X_WF, tol_rad=GRASP_TOL_RAD):
+        """The gripper on a grasp frame (within 1 mm and ``tol_rad``; contact clearance)."""
+        return pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001, tol_rad=tol_rad,
+                         min_distance_m=CONTACT_CLEARANCE_M,
+                         arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
 
     def _pose_goals(self, name, frame, poses, min_distance_m, ignore=(), tol_m=0.002,
                     tol_rad=DEFAULT_ANGLE_TOL_RAD):
@@ -676,11 +691,7 @@ class PrimitivePlanner:
             X_pre = X_WF @ geo.X(p=(0.0, 0.0, -back))
             try:
                 # The pre-grasp itself first: an unreachable one is refused at once.
-                self._ik(scene, pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
-                                          min_distance_m=TRANSIT_CLEARANCE_M,
-                                          tol_rad=PRE_GRASP_TOL_RAD,
-                                          arm_link_min_distance_m=ARM_LINK_CLEARANCE_M),
-                         snapshot.q, snapshot.q)
+                self._ik(scene, self._pre_grasp_goal(frame, X_pre), snapshot.q, snapshot.q)
                 transit, c1 = self._reach_transit(scene, snapshot, start, X_pre, frame)
                 try:
                     approach_traj, c2 = self._approach(scene, transit.final, X_pre, X_WF, frame)
@@ -729,9 +740,7 @@ class PrimitivePlanner:
                                 tol_rad=PRE_GRASP_TOL_RAD)
         strict = None
         for tol in (GRASP_TOL_RAD, GRASP_LOOSE_TOL_RAD):  # the loose one where strict fails
-            grasp = pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001, tol_rad=tol,
-                              min_distance_m=CONTACT_CLEARANCE_M,
-                              arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+            grasp = self._grasp_goal(frame, X_WF, tol)
             try:
                 approach = self._ik_chain(scene, vias + [grasp], at_pre.q)
             except _Refuse as e:
@@ -796,8 +805,7 @@ class PrimitivePlanner:
         """``q`` with each continuous joint (a ±2π range) more than π from 0 a whole turn
         nearer it: the same gripper pose, with room to turn either way."""
         q = np.array(q, dtype=float)
-        turns = (self.limits.position_upper - self.limits.position_lower) > 2 * np.pi
-        wound = turns & (np.abs(q) > np.pi)
+        wound = self._turns & (np.abs(q) > np.pi)
         q[wound] -= 2 * np.pi * np.sign(q[wound])
         return q
 
@@ -1163,9 +1171,7 @@ class PrimitivePlanner:
         empty = self.world.posed(WorldSnapshot(q_seed, released, p_W_head=snapshot.p_W_head))
         for frame in geo.grasp_frame_names(held):
             X_pre = X_WO @ geo.frame_in_object(held, frame) @ geo.X(p=(0.0, 0.0, -PRE_GRASP_M))
-            goal = pose_goal(f"pre-grasp {frame}", GRIPPER, X_pre,
-                             min_distance_m=TRANSIT_CLEARANCE_M, tol_rad=PRE_GRASP_TOL_RAD,
-                             arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+            goal = self._pre_grasp_goal(frame, X_pre)
             if (self._ik(empty, goal, q_seed, q_seed, raise_on_fail=False).success
                     and self._ik(empty, goal, self.q_home, self.q_home,
                                  raise_on_fail=False).success):
@@ -1239,11 +1245,12 @@ class PrimitivePlanner:
 
     def _ways_in(self, snapshot, held) -> dict:
         """Per other object, its grasp frames the empty gripper can come in by as things stand
-        (``held`` out of the way): the pre-grasp and the grasp solved from the home posture
-        (damped least squares). The spray bottle's far side grasp cannot be reached from the
-        arm's side; counted as a way in, it let the cap be set down across the near one, and
-        every later reach for the bottle was refused (cleaning sponge, recogniser, operator
-        seed 7: "approach grasp 1: clearance -5.0 mm", the gripper's coupling on the cap)."""
+        (``held`` out of the way): the grasp (within ``GRASP_LOOSE_TOL_RAD``, as a reach may
+        take it) and one of the reach's pre-grasps solved from the home posture. The spray
+        bottle's far side grasp cannot be reached from the arm's side; counted as a way in,
+        it let the cap be set down across the near one, and every later reach for the bottle
+        was refused (cleaning sponge, recogniser, operator seed 7: "approach grasp 1:
+        clearance -5.0 mm", the gripper's coupling on the cap)."""
         head = None if snapshot.p_W_head is None else np.asarray(snapshot.p_W_head, float)
         key = (held, head.tobytes() if head is not None else b"",
                tuple((n, np.asarray(X, float).tobytes())
@@ -1259,19 +1266,12 @@ class PrimitivePlanner:
             ways[name] = []
             for frame in geo.grasp_frame_names(name):
                 X_WF = X_WO @ geo.frame_in_object(name, frame)
-                grasp = pose_goal(f"grasp {frame}", GRIPPER, X_WF, tol_m=0.001,
-                                  tol_rad=GRASP_LOOSE_TOL_RAD,
-                                  min_distance_m=CONTACT_CLEARANCE_M,
-                                  arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+                grasp = self._grasp_goal(frame, X_WF, GRASP_LOOSE_TOL_RAD)
                 if not self._ik(empty, grasp, self.q_home, self.q_home,
                                 raise_on_fail=False).success:
                     continue
                 for back in PRE_GRASP_CANDIDATES_M:  # as the reach tries them
-                    pre = pose_goal(f"pre-grasp {frame}", GRIPPER,
-                                    X_WF @ geo.X(p=(0.0, 0.0, -back)),
-                                    min_distance_m=TRANSIT_CLEARANCE_M,
-                                    tol_rad=PRE_GRASP_TOL_RAD,
-                                    arm_link_min_distance_m=ARM_LINK_CLEARANCE_M)
+                    pre = self._pre_grasp_goal(frame, X_WF @ geo.X(p=(0.0, 0.0, -back)))
                     if self._ik(empty, pre, self.q_home, self.q_home,
                                 raise_on_fail=False).success:
                         ways[name].append(frame)
