@@ -3,6 +3,7 @@ every planned trajectory within the joint limits and the tool-speed bound (slow:
 
 import json
 
+import numpy as np
 import pytest
 
 from gaze_autonomy.autonomy.commands import format_table, scenario_intent
@@ -11,6 +12,7 @@ from gaze_autonomy.autonomy.execute import run_intent
 from gaze_autonomy.autonomy.primitives import executor_limits
 from gaze_autonomy.autonomy.trajectory import check_limits
 from gaze_autonomy.autonomy.world import PlanningWorld
+from gaze_autonomy.scene.scenario import object_poses
 
 pytestmark = pytest.mark.slow
 # One whole activity (17 primitives: reach, move, set down, open, scoop, drop, stir, close);
@@ -52,9 +54,29 @@ def test_every_trajectory_is_within_the_limits_and_the_tool_speed_bound(run):
 
 
 def test_the_json_report_has_success_violations_and_primitives(run):
-    _, steps, result = run
+    scenario, steps, result = run
     report = json.loads(json.dumps(result.to_json()))
     assert report["success"] is True
     assert set(report["safety_violations"]) >= {"tool_speed", "head_clearance"}
     assert len(report["primitives"]) == len(steps)
     assert all(p["post_condition_met"] for p in report["primitives"])
+    assert set(report["final_object_poses_W"]) == {p.name for p in scenario.objects}
+
+
+def _yaw_deg(X):
+    return float(np.rad2deg(np.arctan2(X[1][0], X[0][0])))
+
+
+def test_unscrewing_the_cap_leaves_the_free_standing_bottle_where_it_stood():
+    """The cap twisted on the bottle's neck (0.1 mm between bore and neck) by a path that
+    keeps it on its axis: the bottle, standing free on the table, neither turns nor slides.
+    Timed through 10° vias the same unscrew turned it 11.3°."""
+    scenario, steps = scenario_intent("cleaning_sponge")
+    assert [(s.verb, s.subverb) for s in steps[:2]] == [("reach", ""), ("manipulate", "unscrew")]
+    result = run_intent(scenario, steps[:2])
+    assert [r.outcome for r in result.records] == ["done", "done"]
+    assert result.records[1].post_condition_met
+    X0 = object_poses(scenario)["spray_bottle"]
+    X1 = result.final_object_poses_W["spray_bottle"]
+    assert abs(_yaw_deg(X1) - _yaw_deg(X0)) < 0.5
+    assert np.linalg.norm(X1[:3, 3] - X0[:3, 3]) < 1e-3

@@ -13,6 +13,7 @@ from gaze_autonomy.autonomy.trajectory import (
     check_limits,
     gen3_planning_limits,
     plan_joint_path,
+    plan_path,
     plan_stop,
     retime_for_tool_speed,
 )
@@ -155,3 +156,47 @@ def test_bad_waypoints_are_refused():
         plan_joint_path(JointState.at_rest(Q0), [np.full(7, np.nan)], LIMITS)
     with pytest.raises(PlanningError, match="via_velocities"):
         plan_joint_path(JointState.at_rest(Q0), [Q1, Q2], LIMITS, via_velocities=np.zeros((2, 7)))
+
+
+def _curve(s):
+    """A bent joint path (N, 7) for s (N,) in [0, 1]."""
+    s = np.asarray(s, dtype=float)[:, None]
+    return Q0 + (Q1 - Q0) * s + 0.3 * np.sin(np.pi * s) * (Q2 - Q1)
+
+
+def test_a_path_segment_follows_its_joint_path_at_every_instant_within_every_limit():
+    waypoints = _curve(np.linspace(0.0, 1.0, 21))
+    followed = plan_path(waypoints, LIMITS)
+    assert check_limits(followed, LIMITS) == []
+    np.testing.assert_allclose(followed.value(0.0).q, Q0, atol=1e-12)
+    np.testing.assert_allclose(followed.final.q, waypoints[-1], atol=1e-12)
+    np.testing.assert_allclose(followed.final.v, 0.0, atol=1e-12)
+
+    def off_path(trajectory):
+        _, q, _, _ = trajectory.sample(0.005)
+        dense = _curve(np.linspace(0.0, 1.0, 4001))
+        return np.max(np.min(np.linalg.norm(q[:, None] - dense[None], axis=2), axis=1))
+
+    # A chain of ruckig segments through the same points, with via velocities, times each
+    # joint on its own between them and leaves the path; the followed path keeps to it.
+    vias = np.gradient(waypoints, axis=0)[1:-1] * 2.0
+    chained = plan_joint_path(JointState.at_rest(Q0), waypoints[1:], LIMITS, vias)
+    assert off_path(followed) < 5e-4
+    assert off_path(chained) > 10 * off_path(followed)
+
+
+def test_a_path_comes_to_rest_at_its_breaks():
+    corner = np.vstack([np.linspace(Q0, Q1, 6), np.linspace(Q1, Q2, 6)[1:]])
+    trajectory = plan_path(corner, LIMITS, breaks=[5])
+    assert len(trajectory.segments) == 2
+    first = trajectory.value(trajectory.segments[0].duration)
+    np.testing.assert_allclose(first.q, Q1, atol=1e-12)
+    np.testing.assert_allclose(first.v, 0.0, atol=1e-12)
+    assert check_limits(trajectory, LIMITS) == []
+
+
+def test_a_path_needs_two_finite_waypoints():
+    with pytest.raises(PlanningError, match="two or more finite"):
+        plan_path([Q0], LIMITS)
+    with pytest.raises(PlanningError, match="two or more finite"):
+        plan_path([Q0, np.full(7, np.nan)], LIMITS)

@@ -61,6 +61,8 @@ class ExecuteRun:
     # Violation onsets by kind (the safety monitor's counts), and the events themselves.
     safety_violations: dict = field(default_factory=dict)
     safety_events: list = field(default_factory=list)
+    # Where each object stands at the end (name -> X_WO, 4x4).
+    final_object_poses_W: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -76,6 +78,8 @@ class ExecuteRun:
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             "steps": self.steps,
+            "final_object_poses_W": {name: np.round(X, 6).tolist()
+                                     for name, X in self.final_object_poses_W.items()},
             "primitives": [_finite_or_none({**_record_fields(r), "label": r.label})
                            for r in self.records],
         }
@@ -195,8 +199,11 @@ def run_intent(scenario: Scenario, steps: list[IntentStep], meshcat=None, config
     counts = violation_counts_by_label(diagram.GetOutputPort("safety.violation_counts").Eval(
         context))
     events = [e.as_dict() for e in diagram.GetOutputPort("safety.events").Eval(context)]
+    plant_context = handles.plant.GetMyContextFromRoot(context)
+    final = {name: handles.plant.EvalBodyPoseInWorld(plant_context, body).GetAsMatrix4()
+             for name, body in zip(handles.object_names, handles.object_bodies, strict=True)}
     return ExecuteRun(scenario.name, records, len(steps), context.get_time(),
-                      time.perf_counter() - start, counts, events)
+                      time.perf_counter() - start, counts, events, final)
 
 
 @dataclass

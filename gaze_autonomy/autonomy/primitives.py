@@ -46,6 +46,7 @@ from gaze_autonomy.autonomy.trajectory import (
     braking_velocity_bound,
     gen3_planning_limits,
     plan_joint_path,
+    plan_path,
     retime_for_tool_speed,
 )
 from gaze_autonomy.autonomy.world import PlanningWorld, WorldSnapshot
@@ -218,6 +219,8 @@ AIM_TOL_RAD = np.deg2rad(8.0)
 ABOVE_SEAT_M = 0.03
 TWIST_RAD = np.deg2rad(30.0)
 TWIST_STEP_RAD = np.deg2rad(10.0)
+# The IK points of a twist on the seat, followed exactly in between (trajectory.PathSegment).
+SEATED_TWIST_STEP_RAD = np.deg2rad(2.0)
 UNSCREW_RAD = np.deg2rad(-40.0)
 LIFT_OFF_M = 0.05
 SEATED_TOL_M = 0.004
@@ -492,17 +495,21 @@ class PrimitivePlanner:
         return np.array(vias).reshape(-1, 7)
 
     def _trajectory(self, scene, start: JointState, qs, smooth=False, ignore=(),
-                    label="motion", transit=False):
+                    label="motion", transit=False, follow=False, breaks=()):
         """Ruckig through ``qs``, re-timed for the tool speed, checked for penetration (and,
-        a ``transit``, for the hand within ``TRANSIT_HAND_CLEARANCE_M`` of anything)."""
+        a ``transit``, for the hand within ``TRANSIT_HAND_CLEARANCE_M`` of anything).
+        ``follow``: the joint path through ``qs`` followed exactly (``plan_path``, at rest at
+        the ``qs`` indices in ``breaks``; from rest, else as a chain)."""
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
+        moving = bool(np.any(start.v != 0.0) or np.any(start.a != 0.0))
 
         def plan(limits):
+            if follow and not moving:
+                return plan_path(np.vstack([start.q, qs]), limits, [k + 1 for k in breaks])
             vias = (self._via_velocities(start.q, qs, limits, 0.5) if smooth and len(qs) > 1
                     else None)
             return plan_joint_path(start, qs, limits, vias)
 
-        moving = bool(np.any(start.v != 0.0) or np.any(start.a != 0.0))
         trajectory, _, _ = retime_for_tool_speed(
             plan, scene.tool_speed_m_s, self.limits, self.max_tool_speed_m_s, dt_s=0.02,
             moving_start=moving)
@@ -1486,10 +1493,11 @@ class PrimitivePlanner:
 
     def _held_path(self, scene, start, held, poses, label, smooth=True, ignore=(),
                    min_distance_m=CONTACT_CLEARANCE_M, tol_m=0.002,
-                   tol_rad=DEFAULT_ANGLE_TOL_RAD):
+                   tol_rad=DEFAULT_ANGLE_TOL_RAD, follow=False, breaks=()):
         qs = self._ik_chain(scene, self._pose_goals(label, held, poses, min_distance_m, ignore,
                                                     tol_m, tol_rad), start.q)
-        return self._trajectory(scene, start, qs, smooth=smooth, ignore=ignore, label=label)
+        return self._trajectory(scene, start, qs, smooth=smooth, ignore=ignore, label=label,
+                                follow=follow, breaks=breaks)
 
     def _hold_stage(self, label, state: JointState, seconds: float):
         return self._motion(label, JointTrajectory(
@@ -1667,8 +1675,24 @@ class PrimitivePlanner:
                                                        "target_W": p_T})
         return stages, post, clearance
 
-    def _twist_poses(self, X_WL, angle):
-        n = max(1, int(np.ceil(abs(angle) / TWIST_STEP_RAD)))
+    def _seated_twist(self, scene, start, held, X_WL, twist, label, ignore):
+        """(trajectory, clearance) of twisting the lid held at X_WL on its seat by ``twist``
+        about the world's z through its centre: IK every SEATED_TWIST_STEP_RAD within the
+        seated tolerances, and the joint path through them followed exactly (``plan_path``).
+
+        Timed as a chain of ruckig segments through 10° points, the planned cap left its axis
+        by up to 7 mm between them (the side-grasped cap's twist swings the whole arm); with
+        0.1 mm between its bore and the neck it wedged and turned the free-standing bottle
+        with it (11.3° of the scripted cleaning sponge's 40° unscrew, 6.3° of its screw). The
+        followed path stays within 0.06 mm of the axis (``docs/studies/seated_twist``).
+        """
+        return self._held_path(scene, start, held,
+                               self._twist_poses(X_WL, twist, SEATED_TWIST_STEP_RAD), label,
+                               ignore=ignore, min_distance_m=0.0, tol_m=SEATED_IK_TOL_M,
+                               tol_rad=SEATED_IK_TOL_RAD, follow=True)
+
+    def _twist_poses(self, X_WL, angle, step=TWIST_STEP_RAD):
+        n = max(1, int(np.ceil(abs(angle) / step)))
         return [geo.rotate_about(X_WL, X_WL[:3, 3], (0, 0, 1), angle * k / n)
                 for k in range(1, n + 1)]
 
@@ -1691,13 +1715,14 @@ class PrimitivePlanner:
         if lift:
             X_up = geo.translated(X_WL, (0, 0, LIFT_OFF_M))
             poses = geo.interpolate_poses(X_WL, X_up, 0.005)
-            X_last = X_up
+            breaks = [len(poses) - 1]
+            poses += self._twist_poses(X_up, twist) if twist else []
+            trajectory, clearance = self._held_path(
+                scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
+                tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD, follow=True, breaks=breaks)
         else:
-            poses, X_last = [], X_WL
-        poses += self._twist_poses(X_last, twist) if twist else []
-        trajectory, clearance = self._held_path(
-            scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
-            tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD)
+            trajectory, clearance = self._seated_twist(scene, start, held, X_WL, twist, label,
+                                                       ignore)
         if lift:
             post = PostCondition("lifted_off", held, target, {"lift_m": LIFT_OFF_M * 0.8})
         else:
@@ -1723,11 +1748,17 @@ class PrimitivePlanner:
         """Twist the lid above its seat, lower it straight on (tight IK tolerances), release
         it where it sits and retreat. ``lower=False`` twists in place (screw)."""
         ignore = ((held, target),)
-        poses = self._close_poses(snapshot, held, target, scene.X_WO(held, snapshot.q), twist,
-                                  lower)
-        trajectory, clearance = self._held_path(
-            scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
-            tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD)
+        X_WL = scene.X_WO(held, snapshot.q)
+        if lower or not twist:
+            poses = self._close_poses(snapshot, held, target, X_WL, twist, lower)
+            twisted = len(self._twist_poses(X_WL, twist)) if twist else 0
+            trajectory, clearance = self._held_path(
+                scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
+                tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD, follow=True,
+                breaks=[twisted - 1] if twisted else [])
+        else:
+            trajectory, clearance = self._seated_twist(scene, start, held, X_WL, twist, label,
+                                                       ignore)
         stages = [self._motion(label, trajectory)]
         if release:
             stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,

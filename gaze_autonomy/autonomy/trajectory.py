@@ -221,6 +221,87 @@ def _beyond(segment, limits: JointLimits, tol_rad: float = 1e-9) -> bool:
                 or np.any(high > limits.position_upper + tol_rad))
 
 
+class PathSegment:
+    """A joint path followed exactly: a C2 cubic spline q(s) through joint waypoints at equal
+    steps of s in [0, 1], timed by one jerk-limited ruckig profile s(t) from rest to rest.
+
+    A chain of ruckig segments times each joint on its own between its vias, so between
+    them the arm leaves the line its waypoints lie on: a seated cap's 40° twist through 1°
+    vias strayed 1 mm off its axis (0.1 mm of clearance). On a ``PathSegment`` every joint
+    is on q(s) at every instant; only the spline's own error between waypoints is left.
+
+    The bounds on s follow from the path's largest derivatives D1, D2, D3 (per joint, over
+    the spline's pieces) so that each joint stays within ``limits``: with v = q_s ṡ,
+    a = q_ss ṡ² + q_s s̈ and j = q_sss ṡ³ + 3 q_ss ṡ s̈ + q_s s⃛, take ṡ ≤ v/D1, (a/2D2)^½ and
+    (j/3D3)^⅓; s̈ ≤ a/2D1 and j/(9 D2 ṡ); s⃛ ≤ j/3D1.
+    """
+
+    def __init__(self, waypoints_q, limits: JointLimits):
+        from scipy.interpolate import CubicSpline
+
+        waypoints_q = np.atleast_2d(np.asarray(waypoints_q, dtype=float))
+        if len(waypoints_q) < 2 or not np.all(np.isfinite(waypoints_q)):
+            raise PlanningError("a path segment needs two or more finite joint waypoints")
+        s = np.linspace(0.0, 1.0, len(waypoints_q))
+        self.spline = CubicSpline(s, waypoints_q, axis=0, bc_type="natural")
+        d1, d2, d3 = self._largest_derivatives(s)
+        tiny = 1e-12
+        v = min(np.min(limits.velocity / np.maximum(d1, tiny)),
+                np.min(np.sqrt(limits.acceleration / np.maximum(2 * d2, tiny))),
+                np.min(np.cbrt(limits.jerk / np.maximum(3 * d3, tiny))))
+        a = min(np.min(limits.acceleration / np.maximum(2 * d1, tiny)),
+                np.min(limits.jerk / np.maximum(9 * d2 * v, tiny)))
+        j = np.min(limits.jerk / np.maximum(3 * d1, tiny))
+        self.s_limits = (float(v), float(a), float(j))
+        otg, inp, self.profile = Ruckig(1), InputParameter(1), Trajectory(1)
+        inp.current_position, inp.target_position = [0.0], [1.0]
+        inp.current_velocity = inp.current_acceleration = [0.0]
+        inp.target_velocity = inp.target_acceleration = [0.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        try:
+            result = otg.calculate(inp, self.profile)
+        except (RuntimeError, ValueError, RuckigError) as e:
+            raise PlanningError(f"ruckig refused the path's timing: {e}") from None
+        if result not in (Result.Working, Result.Finished):
+            raise PlanningError(f"ruckig could not time the path: {result}")
+        self.duration = float(self.profile.duration)
+
+    def _largest_derivatives(self, s_knots):
+        """Per joint, the largest |q_s|, |q_ss|, |q_sss| of the spline over s in [0, 1]:
+        q_sss is constant on each piece, q_ss linear (largest at a knot) and q_s quadratic
+        (largest at a knot or at its vertex inside the piece)."""
+        c = self.spline.c  # (4, pieces, 7): c0 x^3 + c1 x^2 + c2 x + c3, x = s - s_k
+        h = np.diff(s_knots)[:, None]
+        d3 = np.max(np.abs(6 * c[0]), axis=0)
+        d2 = np.max(np.maximum(np.abs(2 * c[1]), np.abs(6 * c[0] * h + 2 * c[1])), axis=0)
+        ends = np.maximum(np.abs(c[2]), np.abs(3 * c[0] * h**2 + 2 * c[1] * h + c[2]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = np.where(c[0] != 0, -c[1] / (3 * c[0]), -1.0)
+        inside = (x > 0) & (x < h)
+        vertex = np.where(inside, np.abs(3 * c[0] * x**2 + 2 * c[1] * x + c[2]), 0.0)
+        return np.max(np.maximum(ends, vertex), axis=0), d2, d3
+
+    def at_time(self, t_s: float):
+        """(q, v, a) at ``t_s`` from the segment's start, like a ruckig trajectory's."""
+        s, sd, sdd = (x[0] for x in self.profile.at_time(min(max(t_s, 0.0), self.duration)))
+        s = min(max(s, 0.0), 1.0)
+        q1, q2 = self.spline(s, 1), self.spline(s, 2)
+        return self.spline(s).tolist(), (q1 * sd).tolist(), (q2 * sd * sd + q1 * sdd).tolist()
+
+
+def plan_path(waypoints_q, limits: JointLimits, breaks=()) -> JointTrajectory:
+    """A ``JointTrajectory`` that follows the joint path through ``waypoints_q`` (M, 7)
+    exactly (``PathSegment``), from rest at the first to rest at the last, and at rest at the
+    waypoints whose indices are in ``breaks`` (where the path turns a corner: a lid's lift
+    and then its twist; one spline through the corner would bound the whole path's speed by
+    its bend)."""
+    waypoints_q = np.atleast_2d(np.asarray(waypoints_q, dtype=float))
+    cuts = [0, *sorted(k for k in set(breaks) if 0 < k < len(waypoints_q) - 1),
+            len(waypoints_q) - 1]
+    return JointTrajectory([PathSegment(waypoints_q[a:b + 1], limits)
+                            for a, b in zip(cuts[:-1], cuts[1:], strict=True)])
+
+
 def plan_stop(start: JointState, limits: JointLimits) -> JointTrajectory:
     """The jerk-limited stop from ``start``: velocity and acceleration brought to zero."""
     target = JointState(start.q, np.zeros(DOFS), np.zeros(DOFS))
