@@ -419,10 +419,12 @@ class PrimitivePlanner:
             raise _Refuse(f"no IK solution: {result.reason}")
         return result
 
-    def _ik_chain(self, scene, goals, q_start):
-        """IK of each goal of a line, each seeded by the last solution; refused where a
-        point can only be reached on another branch (``CHAIN_MAX_STEP_RAD``)."""
-        qs, q_prev = [], np.asarray(q_start, dtype=float)
+    def _ik_chain(self, scene, goals, q_start, q_prev=None):
+        """IK of each goal of a line, each seeded by the last solution (the first by
+        ``q_prev``, default ``q_start``), then by ``q_start``; refused where a point can only
+        be reached on another branch (``CHAIN_MAX_STEP_RAD``)."""
+        qs = []
+        q_prev = np.asarray(q_start if q_prev is None else q_prev, dtype=float)
         for goal in goals:
             q = self._ik(scene, goal, q_prev, q_start).q
             step = np.abs(q - q_prev)
@@ -743,17 +745,19 @@ class PrimitivePlanner:
         """From the pre-grasp along the grasp frame's axis onto the grasp (IK every 2 cm,
         the grasp itself within GRASP_TOL_RAD). Trajectory and clearance."""
         line = geo.interpolate_poses(X_pre, X_WF, 0.02)
-        vias = self._pose_goals(f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
-                                tol_rad=PRE_GRASP_TOL_RAD)
+        vias = self._ik_chain(scene, self._pose_goals(
+            f"approach {frame}", GRIPPER, line[:-1], CONTACT_CLEARANCE_M,
+            tol_rad=PRE_GRASP_TOL_RAD), at_pre.q)
+        last = vias[-1] if vias else at_pre.q
         strict = None
         for tol in (GRASP_TOL_RAD, GRASP_LOOSE_TOL_RAD):  # the loose one where strict fails
-            grasp = self._grasp_goal(frame, X_WF, tol)
             try:
-                approach = self._ik_chain(scene, vias + [grasp], at_pre.q)
+                grasp = self._ik_chain(scene, [self._grasp_goal(frame, X_WF, tol)], at_pre.q,
+                                       q_prev=last)
             except _Refuse as e:
                 strict = strict or e
                 continue
-            return self._trajectory(scene, at_pre, approach, smooth=True, label="approach")
+            return self._trajectory(scene, at_pre, vias + grasp, smooth=True, label="approach")
         raise strict
 
     def _by_home(self, trajectory) -> bool:
