@@ -200,3 +200,21 @@ def test_a_path_needs_two_finite_waypoints():
         plan_path([Q0], LIMITS)
     with pytest.raises(PlanningError, match="two or more finite"):
         plan_path([Q0, np.full(7, np.nan)], LIMITS)
+
+
+def test_a_path_whose_spline_would_pass_a_joint_limit_is_refused():
+    """Waypoints that run onto joint 7's bound and stay there (IK keeps each within it): the
+    spline through them would overshoot between them."""
+    waypoints = np.zeros((6, 7))
+    waypoints[:, 6] = [6.0, 6.1, 6.2, 2 * np.pi, 2 * np.pi, 2 * np.pi]
+    with pytest.raises(PlanningError, match="joint_7's limit by"):
+        plan_path(waypoints, LIMITS)
+    # Its extrema are those of the spline, not only of the waypoints.
+    inside = waypoints.copy()
+    inside[:, 6] -= 0.05
+    segment = plan_path(inside, LIMITS).segments[0]
+    dense = segment.spline(np.linspace(0.0, 1.0, 20001))
+    low, high = segment._position_extrema(np.linspace(0.0, 1.0, 6))
+    np.testing.assert_allclose(high, dense.max(axis=0), atol=1e-9)
+    np.testing.assert_allclose(low, dense.min(axis=0), atol=1e-9)
+    assert high[6] > inside[:, 6].max()

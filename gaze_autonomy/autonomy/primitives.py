@@ -221,6 +221,12 @@ TWIST_RAD = np.deg2rad(30.0)
 TWIST_STEP_RAD = np.deg2rad(10.0)
 # The IK points of a twist on the seat, followed exactly in between (trajectory.PathSegment).
 SEATED_TWIST_STEP_RAD = np.deg2rad(2.0)
+# The gripper's speed bound on a path followed exactly (a lid on its container's mouth): at the
+# planner's full speed (0.22 m/s) the cap's 5 cm lift took 0.93 s, the arm lagged its command
+# by 0.024 rad and the cap tilted 1.45° in the hand; at 0.05 m/s, 2.1 s, 0.019 rad and 1.17°.
+# In the closed loop's intent run (operator seed 0) the screw turned the bottle 2.3° at full
+# speed and 0.01° with the bound (one pair of runs, which part ways at the cap's lift).
+SEATED_TOOL_SPEED_M_S = 0.05
 UNSCREW_RAD = np.deg2rad(-40.0)
 LIFT_OFF_M = 0.05
 SEATED_TOL_M = 0.004
@@ -507,14 +513,18 @@ class PrimitivePlanner:
 
         def plan(limits):
             if follow and not moving:
-                return plan_path(np.vstack([start.q, qs]), limits, [k + 1 for k in breaks])
+                try:
+                    return plan_path(np.vstack([start.q, qs]), limits, [k + 1 for k in breaks])
+                except PlanningError:
+                    pass  # its spline passes a joint's limit: the chain below stays within
             vias = (self._via_velocities(start.q, qs, limits, 0.5) if smooth and len(qs) > 1
                     else None)
             return plan_joint_path(start, qs, limits, vias)
 
+        bound = min(self.max_tool_speed_m_s, SEATED_TOOL_SPEED_M_S) if follow else (
+            self.max_tool_speed_m_s)
         trajectory, _, _ = retime_for_tool_speed(
-            plan, scene.tool_speed_m_s, self.limits, self.max_tool_speed_m_s, dt_s=0.02,
-            moving_start=moving)
+            plan, scene.tool_speed_m_s, self.limits, bound, dt_s=0.02, moving_start=moving)
         _, _, v, _ = trajectory.sample(0.02)
         fastest = np.max(np.abs(v), axis=0) / braking_velocity_bound(self.limits)
         if np.max(fastest) > 1.0 + 1e-6:

@@ -244,6 +244,14 @@ class PathSegment:
             raise PlanningError("a path segment needs two or more finite joint waypoints")
         s = np.linspace(0.0, 1.0, len(waypoints_q))
         self.spline = CubicSpline(s, waypoints_q, axis=0, bc_type="natural")
+        low, high = self._position_extrema(s)
+        beyond = np.maximum(limits.position_lower - low, high - limits.position_upper)
+        if np.max(beyond) > 1e-9:
+            j = int(np.argmax(beyond))
+            # Waypoints on a joint's bound (IK keeps them within it): the spline through
+            # them overshoots between (joint 7 by 1.7 mrad past -2π in a closed-loop screw).
+            raise PlanningError(f"the path's spline passes joint_{j + 1}'s limit by "
+                                f"{beyond[j] * 1e3:.2f} mrad between its waypoints")
         d1, d2, d3 = self._largest_derivatives(s)
         tiny = 1e-12
         v = min(np.min(limits.velocity / np.maximum(d1, tiny)),
@@ -265,6 +273,25 @@ class PathSegment:
         if result not in (Result.Working, Result.Finished):
             raise PlanningError(f"ruckig could not time the path: {result}")
         self.duration = float(self.profile.duration)
+
+    def _position_extrema(self, s_knots):
+        """Per joint, the spline's smallest and largest position over s in [0, 1] (at a knot
+        or where q_s vanishes inside a piece)."""
+        c = self.spline.c
+        h = np.diff(s_knots)[:, None]
+        values = [self.spline(self.spline.x)]
+        # Roots of 3 c0 x^2 + 2 c1 x + c2 inside each piece.
+        a, b, cc = 3 * c[0], 2 * c[1], c[2]
+        disc = np.maximum(b * b - 4 * a * cc, 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for sign in (1.0, -1.0):
+                r = np.where(np.abs(a) > 1e-15, (-b + sign * np.sqrt(disc)) / (2 * a),
+                             np.where(np.abs(b) > 1e-15, -cc / b, -1.0))
+                inside = (r > 0) & (r < h)
+                v = c[0] * r**3 + c[1] * r**2 + c[2] * r + c[3]
+                values.append(np.where(inside, v, c[3]))
+        stacked = np.concatenate(values, axis=0)
+        return stacked.min(axis=0), stacked.max(axis=0)
 
     def _largest_derivatives(self, s_knots):
         """Per joint, the largest |q_s|, |q_ss|, |q_sss| of the spline over s in [0, 1]:
