@@ -16,10 +16,9 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # The powdered drink in closed loop: the simulated person's gaze, the loop's bundled recogniser
-# (models/recogniser_loop) and the executor at its own threshold (0.5). 90 simulated seconds:
-# the recogniser's first guesses are wrong (reach the pitcher, the mug) and the person vetoes
-# them, then the arm takes the pitcher's lid off, a wrong "manipulate pitcher" (closing it
-# again) is vetoed, and the lid is set down (gaze_autonomy/loop/README.md, docs/results/loop/).
+# (models/recogniser_loop) and the executor at its own threshold (0.5), for 90 simulated
+# seconds: the arm takes the pitcher's lid off and sets it down, reaches the spoon, stirs and
+# scoops in the pitcher (README.md says what a run at a given commit did; docs/results/loop/).
 demo: $(STAMP)
 	mkdir -p out
 	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --max-time 90 \
