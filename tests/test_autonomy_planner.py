@@ -1007,3 +1007,32 @@ def test_a_spot_counts_as_graspable_again_only_if_reached_from_home_too(cap_lift
     assert any(np.allclose(q, planner.q_home) for q in asked)
     monkeypatch.setattr(planner, "_ik", lambda *a, **k: SimpleNamespace(success=True))
     assert planner._graspable_at(snapshot, "spray_bottle_cap", X_cap, q_release)
+
+
+def test_a_set_down_keeps_its_margin_from_another_objects_last_way_in(cap_lifted):
+    """The closed loop's cleaning sponge under tracker dropout (recogniser, operator seed 0;
+    tests/data/cleaning_sponge_bottle_beside_cap_way_in.json): the spray bottle was set down
+    2.5 mm beside the corridor of the cap's one way in, the finger bar came 4.4 mm into the
+    bottle at every pre-grasp, and every later reach for the cap was refused. No spot offered
+    for the bottle now comes within CORRIDOR_MARGIN_M of that corridor."""
+    from dataclasses import replace
+
+    from gaze_autonomy.autonomy.primitives import CORRIDOR_MARGIN_M
+
+    planner, _ = cap_lifted
+    state = _loop_state("cleaning_sponge_bottle_beside_cap_way_in.json")
+    assert planner._ways_in(state, "spray_bottle")["spray_bottle_cap"] == ["grasp"]
+    holding = replace(state, held="spray_bottle")
+    (corridor,) = planner._grasp_corridors(holding, "spray_bottle")["spray_bottle_cap"]
+    hull = geo.hull_2d(geo.hull_vertices("spray_bottle")[:, :2])
+
+    def gap(p, yaw):
+        F = hull @ geo.Rz(yaw)[:2, :2].T
+        D = geo.hull_2d((corridor[:, None] - F[None]).reshape(-1, 2))
+        return float(geo.polygon_distances(np.array([p]), D)[0])
+
+    where = state.object_poses_W["spray_bottle"][:2, 3]
+    assert gap(where, 0.0) < CORRIDOR_MARGIN_M  # where it was set down
+    spots = planner._free_spots(holding, "spray_bottle", where, 0.0)
+    assert spots
+    assert min(gap(p, yaw) for p, yaw in spots) >= CORRIDOR_MARGIN_M

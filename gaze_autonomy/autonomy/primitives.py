@@ -172,6 +172,13 @@ SPOT_MARGIN_M = 0.015        # free-spot gap between footprints
 # lying on the table and the robot, left the cap's only (side) grasp without a way in: every
 # later reach for the cap was refused (closed loop, recogniser, seed 0: 95 vetoed triggers).
 GRASP_CORRIDOR_HALF_M = (0.045, GRIPPER_MAX_OPENING_M / 2 + GRIPPER_FINGER_THICKNESS_M)
+# How far a set-down footprint keeps from a way in that it leaves as the object's last: the
+# pre-grasp's IK keeps TRANSIT_CLEARANCE_M (8 mm) from everything, and the collision boxes
+# reach past the mesh outlines the footprints are (the spray bottle's body box, ~6 mm at its
+# corners). Set down 2.5 mm beside the cap's one way in, the bottle took it: the finger bar
+# came 4.4 mm into it at every pre-grasp, and every later reach for the cap was refused
+# (cleaning sponge, recogniser, tracker dropout, operator seed 0).
+CORRIDOR_MARGIN_M = SPOT_MARGIN_M
 # Distinct free spots tried (each with every quarter turn of the object that fits there),
 # nearest the gaze point first, 4 cm apart: 24 cover the table within ~12 cm of the gaze
 # point (the arm may reach an object's upright pose only on one side of it: a cap held from
@@ -1247,11 +1254,12 @@ class PrimitivePlanner:
                 D = geo.hull_2d((o[:, None] - F[None]).reshape(-1, 2))
                 fits[near, j] = geo.polygon_distances(grid[near], D) >= SPOT_MARGIN_M
             for ways in corridors.values():
-                # Blocked where the footprint meets every one of an object's ways in.
+                # Blocked where the footprint comes within CORRIDOR_MARGIN_M of every one of
+                # an object's ways in.
                 blocked = np.ones(len(grid), dtype=bool)
                 for corridor in ways:
                     D = geo.hull_2d((corridor[:, None] - F[None]).reshape(-1, 2))
-                    blocked &= geo.polygon_distances(grid, D) <= 0.0
+                    blocked &= geo.polygon_distances(grid, D) < CORRIDOR_MARGIN_M
                 fits[:, j] &= ~blocked
         spots, positions = [], []
         for p, row in zip(grid, fits, strict=True):
