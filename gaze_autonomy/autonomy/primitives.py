@@ -523,7 +523,7 @@ class PrimitivePlanner:
                 try:
                     return plan_path(np.vstack([start.q, qs]), limits, [k + 1 for k in breaks])
                 except PlanningError:
-                    pass  # its spline passes a joint's limit: the chain below stays within
+                    pass  # its spline passes a joint's limit (or its timing failed): a chain
             vias = (self._via_velocities(start.q, qs, limits, 0.5) if smooth and len(qs) > 1
                     else None)
             return plan_joint_path(start, qs, limits, vias)
