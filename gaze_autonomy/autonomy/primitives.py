@@ -1697,24 +1697,29 @@ class PrimitivePlanner:
                                                        "target_W": p_T})
         return stages, post, clearance
 
-    def _seated_twist(self, scene, start, held, X_WL, twist, label, ignore):
-        """(trajectory, clearance) of twisting the lid held at X_WL on its seat by ``twist``
-        about the world's z through its centre: IK every SEATED_TWIST_STEP_RAD within the
-        seated tolerances, and the joint path through them followed exactly (``plan_path``).
+    def _seated_path(self, scene, start, held, poses, label, ignore, breaks=()):
+        """(trajectory, clearance) of the lid held on or over its container's mouth through
+        ``poses``: IK within the seated tolerances (it may touch the container), and the
+        joint path through them followed exactly (``plan_path``, at rest at ``breaks``).
 
-        Timed as a chain of ruckig segments through 10° points, the planned cap left its axis
-        by up to 7 mm between them (the side-grasped cap's twist swings the whole arm); with
-        0.1 mm between its bore and the neck it wedged and turned the free-standing bottle
-        with it (11.3° of the scripted cleaning sponge's 40° unscrew, 6.3° of its screw). The
-        followed path stays within 0.06 mm of the axis (``docs/studies/seated_twist``).
+        Timed as a chain of ruckig segments through 10° points, the cap's twist on the neck
+        left its axis by up to 7 mm between them (the side-grasped cap's twist swings the
+        whole arm); with 0.1 mm between its bore and the neck it wedged and turned the
+        free-standing bottle with it (11.3° of the scripted cleaning sponge's 40° unscrew,
+        6.3° of its screw). Followed, and IK'd every SEATED_TWIST_STEP_RAD on the seat, it
+        stays within 0.06 mm of the axis (``docs/studies/seated_twist``).
         """
-        return self._held_path(scene, start, held,
-                               self._twist_poses(X_WL, twist, SEATED_TWIST_STEP_RAD), label,
-                               ignore=ignore, min_distance_m=0.0, tol_m=SEATED_IK_TOL_M,
-                               tol_rad=SEATED_IK_TOL_RAD, follow=True)
+        return self._held_path(scene, start, held, poses, label, ignore=ignore,
+                               min_distance_m=0.0, tol_m=SEATED_IK_TOL_M,
+                               tol_rad=SEATED_IK_TOL_RAD, follow=True, breaks=breaks)
+
+    @staticmethod
+    def _twist_count(angle, step=TWIST_STEP_RAD) -> int:
+        """How many poses ``_twist_poses`` gives for ``angle`` at ``step``."""
+        return max(1, int(np.ceil(abs(angle) / step)))
 
     def _twist_poses(self, X_WL, angle, step=TWIST_STEP_RAD):
-        n = max(1, int(np.ceil(abs(angle) / step)))
+        n = self._twist_count(angle, step)
         return [geo.rotate_about(X_WL, X_WL[:3, 3], (0, 0, 1), angle * k / n)
                 for k in range(1, n + 1)]
 
@@ -1739,12 +1744,10 @@ class PrimitivePlanner:
             poses = geo.interpolate_poses(X_WL, X_up, 0.005)
             breaks = [len(poses) - 1]
             poses += self._twist_poses(X_up, twist) if twist else []
-            trajectory, clearance = self._held_path(
-                scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
-                tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD, follow=True, breaks=breaks)
-        else:
-            trajectory, clearance = self._seated_twist(scene, start, held, X_WL, twist, label,
-                                                       ignore)
+        else:  # twisted on the seat: finer points
+            poses, breaks = self._twist_poses(X_WL, twist, SEATED_TWIST_STEP_RAD), []
+        trajectory, clearance = self._seated_path(scene, start, held, poses, label, ignore,
+                                                  breaks)
         if lift:
             post = PostCondition("lifted_off", held, target, {"lift_m": LIFT_OFF_M * 0.8})
         else:
@@ -1770,17 +1773,14 @@ class PrimitivePlanner:
         """Twist the lid above its seat, lower it straight on (tight IK tolerances), release
         it where it sits and retreat. ``lower=False`` twists in place (screw)."""
         ignore = ((held, target),)
-        X_WL = scene.X_WO(held, snapshot.q)
-        if lower or not twist:
-            poses = self._close_poses(snapshot, held, target, X_WL, twist, lower)
-            twisted = len(self._twist_poses(X_WL, twist)) if twist else 0
-            trajectory, clearance = self._held_path(
-                scene, start, held, poses, label, ignore=ignore, min_distance_m=0.0,
-                tol_m=SEATED_IK_TOL_M, tol_rad=SEATED_IK_TOL_RAD, follow=True,
-                breaks=[twisted - 1] if twisted else [])
-        else:
-            trajectory, clearance = self._seated_twist(scene, start, held, X_WL, twist, label,
-                                                       ignore)
+        # Twisted above the seat and lowered onto it (at rest in between), or, not lowered,
+        # twisted on the seat: there at finer points.
+        step = TWIST_STEP_RAD if lower else SEATED_TWIST_STEP_RAD
+        poses = self._close_poses(snapshot, held, target, scene.X_WO(held, snapshot.q), twist,
+                                  lower, step)
+        breaks = [self._twist_count(twist, step) - 1] if twist and lower else []
+        trajectory, clearance = self._seated_path(scene, start, held, poses, label, ignore,
+                                                  breaks)
         stages = [self._motion(label, trajectory)]
         if release:
             stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
@@ -1791,10 +1791,10 @@ class PrimitivePlanner:
         post = PostCondition("seated", held, target, {"released": release})
         return stages, post, clearance
 
-    def _close_poses(self, snapshot, held, target, X_WL, twist, lower):
-        """The held lid's poses from X_WL: twisted by ``twist`` above its seat, then (``lower``)
-        lowered straight onto it."""
-        poses = self._twist_poses(X_WL, twist) if twist else []
+    def _close_poses(self, snapshot, held, target, X_WL, twist, lower, step=TWIST_STEP_RAD):
+        """The held lid's poses from X_WL: twisted by ``twist`` (a pose every ``step``), then
+        (``lower``) lowered straight onto its seat."""
+        poses = self._twist_poses(X_WL, twist, step) if twist else []
         if lower:
             X_from = poses[-1] if poses else X_WL
             poses += geo.interpolate_poses(

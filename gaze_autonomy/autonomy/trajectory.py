@@ -154,7 +154,13 @@ def _segment(start: JointState, target: JointState, limits: JointLimits, interfa
     else:
         inp.max_position = list(limits.position_upper)
         inp.min_position = list(limits.position_lower)
-    trajectory = Trajectory(DOFS)
+    return _calculate(otg, inp, DOFS, f"the segment {np.round(start.q, 3).tolist()} -> "
+                                      f"{np.round(target.q, 3).tolist()}")
+
+
+def _calculate(otg, inp, dofs: int, what: str) -> Trajectory:
+    """Ruckig's trajectory for ``inp``, or a PlanningError naming ``what`` it was for."""
+    trajectory = Trajectory(dofs)
     try:
         result = otg.calculate(inp, trajectory)
     except (RuntimeError, ValueError, RuckigError) as e:
@@ -162,13 +168,9 @@ def _segment(start: JointState, target: JointState, limits: JointLimits, interfa
         # (RuckigError); its Python binding raises ValueError for a result code it does not
         # name (-101, a duration beyond its numerical range). Both were met braking from a
         # moving state with a tiny jerk limit.
-        raise PlanningError(f"ruckig refused the segment {np.round(start.q, 3).tolist()} -> "
-                            f"{np.round(target.q, 3).tolist()}: {e}") from None
+        raise PlanningError(f"ruckig refused {what}: {e}") from None
     if result not in (Result.Working, Result.Finished):
-        raise PlanningError(
-            f"ruckig could not plan the segment {np.round(start.q, 3).tolist()} -> "
-            f"{np.round(target.q, 3).tolist()}: {result}"
-        )
+        raise PlanningError(f"ruckig could not plan {what}: {result}")
     return trajectory
 
 
@@ -244,7 +246,7 @@ class PathSegment:
             raise PlanningError("a path segment needs two or more finite joint waypoints")
         s = np.linspace(0.0, 1.0, len(waypoints_q))
         self.spline = CubicSpline(s, waypoints_q, axis=0, bc_type="natural")
-        low, high = self._position_extrema(s)
+        low, high = self._position_extrema()
         beyond = np.maximum(limits.position_lower - low, high - limits.position_upper)
         if np.max(beyond) > 1e-9:
             j = int(np.argmax(beyond))
@@ -252,7 +254,7 @@ class PathSegment:
             # them overshoots between (joint 7 by 1.7 mrad past -2π in a closed-loop screw).
             raise PlanningError(f"the path's spline passes joint_{j + 1}'s limit by "
                                 f"{beyond[j] * 1e3:.2f} mrad between its waypoints")
-        d1, d2, d3 = self._largest_derivatives(s)
+        d1, d2, d3 = self._largest_derivatives()
         tiny = 1e-12
         v = min(np.min(limits.velocity / np.maximum(d1, tiny)),
                 np.min(np.sqrt(limits.acceleration / np.maximum(2 * d2, tiny))),
@@ -261,24 +263,19 @@ class PathSegment:
                 np.min(limits.jerk / np.maximum(9 * d2 * v, tiny)))
         j = np.min(limits.jerk / np.maximum(3 * d1, tiny))
         self.s_limits = (float(v), float(a), float(j))
-        otg, inp, self.profile = Ruckig(1), InputParameter(1), Trajectory(1)
+        inp = InputParameter(1)
         inp.current_position, inp.target_position = [0.0], [1.0]
         inp.current_velocity = inp.current_acceleration = [0.0]
         inp.target_velocity = inp.target_acceleration = [0.0]
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
-        try:
-            result = otg.calculate(inp, self.profile)
-        except (RuntimeError, ValueError, RuckigError) as e:
-            raise PlanningError(f"ruckig refused the path's timing: {e}") from None
-        if result not in (Result.Working, Result.Finished):
-            raise PlanningError(f"ruckig could not time the path: {result}")
+        self.profile = _calculate(Ruckig(1), inp, 1, "the path's timing")
         self.duration = float(self.profile.duration)
 
-    def _position_extrema(self, s_knots):
+    def _position_extrema(self):
         """Per joint, the spline's smallest and largest position over s in [0, 1] (at a knot
         or where q_s vanishes inside a piece)."""
         c = self.spline.c
-        h = np.diff(s_knots)[:, None]
+        h = np.diff(self.spline.x)[:, None]
         values = [self.spline(self.spline.x)]
         # Roots of 3 c0 x^2 + 2 c1 x + c2 inside each piece.
         a, b, cc = 3 * c[0], 2 * c[1], c[2]
@@ -293,12 +290,12 @@ class PathSegment:
         stacked = np.concatenate(values, axis=0)
         return stacked.min(axis=0), stacked.max(axis=0)
 
-    def _largest_derivatives(self, s_knots):
+    def _largest_derivatives(self):
         """Per joint, the largest |q_s|, |q_ss|, |q_sss| of the spline over s in [0, 1]:
         q_sss is constant on each piece, q_ss linear (largest at a knot) and q_s quadratic
         (largest at a knot or at its vertex inside the piece)."""
         c = self.spline.c  # (4, pieces, 7): c0 x^3 + c1 x^2 + c2 x + c3, x = s - s_k
-        h = np.diff(s_knots)[:, None]
+        h = np.diff(self.spline.x)[:, None]
         d3 = np.max(np.abs(6 * c[0]), axis=0)
         d2 = np.max(np.maximum(np.abs(2 * c[1]), np.abs(6 * c[0] * h + 2 * c[1])), axis=0)
         ends = np.maximum(np.abs(c[2]), np.abs(3 * c[0] * h**2 + 2 * c[1] * h + c[2]))
