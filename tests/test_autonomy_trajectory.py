@@ -214,7 +214,7 @@ def test_a_path_whose_spline_would_pass_a_joint_limit_is_refused():
     inside[:, 6] -= 0.05
     segment = plan_path(inside, LIMITS).segments[0]
     dense = segment.spline(np.linspace(0.0, 1.0, 20001))
-    low, high = segment._position_extrema()
+    low, high = segment.path.position_low, segment.path.position_high
     np.testing.assert_allclose(high, dense.max(axis=0), atol=1e-9)
     np.testing.assert_allclose(low, dense.min(axis=0), atol=1e-9)
     assert high[6] > inside[:, 6].max()

@@ -40,13 +40,13 @@ from gaze_autonomy.autonomy.ik import (
 from gaze_autonomy.autonomy.postconditions import AIM_TOL_M
 from gaze_autonomy.autonomy.trajectory import (
     JointLimits,
+    JointPath,
     JointState,
     JointTrajectory,
     PlanningError,
     braking_velocity_bound,
     gen3_planning_limits,
     plan_joint_path,
-    plan_path,
     retime_for_tool_speed,
 )
 from gaze_autonomy.autonomy.world import PlanningWorld, WorldSnapshot
@@ -513,15 +513,22 @@ class PrimitivePlanner:
                     label="motion", transit=False, follow=False, breaks=()):
         """Ruckig through ``qs``, re-timed for the tool speed, checked for penetration (and,
         a ``transit``, for the hand within ``TRANSIT_HAND_CLEARANCE_M`` of anything).
-        ``follow``: the joint path through ``qs`` followed exactly (``plan_path``, at rest at
+        ``follow``: the joint path through ``qs`` followed exactly (``JointPath``, at rest at
         the ``qs`` indices in ``breaks``; from rest, else as a chain)."""
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         moving = bool(np.any(start.v != 0.0) or np.any(start.a != 0.0))
 
+        path = None
+        if follow and not moving:
+            try:  # the splines built once; each re-timing only times them
+                path = JointPath(np.vstack([start.q, qs]), [k + 1 for k in breaks])
+            except PlanningError:
+                pass
+
         def plan(limits):
-            if follow and not moving:
+            if path is not None:
                 try:
-                    return plan_path(np.vstack([start.q, qs]), limits, [k + 1 for k in breaks])
+                    return path.timed(limits)
                 except PlanningError:
                     pass  # its spline passes a joint's limit (or its timing failed): a chain
             vias = (self._via_velocities(start.q, qs, limits, 0.5) if smooth and len(qs) > 1
@@ -1700,7 +1707,7 @@ class PrimitivePlanner:
     def _seated_path(self, scene, start, held, poses, label, ignore, breaks=()):
         """(trajectory, clearance) of the lid held on or over its container's mouth through
         ``poses``: IK within the seated tolerances (it may touch the container), and the
-        joint path through them followed exactly (``plan_path``, at rest at ``breaks``).
+        joint path through them followed exactly (``JointPath``, at rest at ``breaks``).
 
         Timed as a chain of ruckig segments through 10° points, the cap's twist on the neck
         left its axis by up to 7 mm between them (the side-grasped cap's twist swings the

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
+from scipy.interpolate import CubicSpline
 
 from gaze_autonomy.errors import GazeAutonomyError
 from gaze_autonomy.scene import arm as arm_models
@@ -108,13 +109,20 @@ class JointTrajectory:
             n = max(2, int(np.ceil(self.duration / dt_s)) + 1)
             t = np.linspace(0.0, self.duration, n)
             q, v, a = np.empty((n, DOFS)), np.empty((n, DOFS)), np.empty((n, DOFS))
-            k, begin = 0, 0.0
-            for i, tau in enumerate(t):
-                while k < len(self.segments) - 1 and tau > self._ends[k]:
-                    begin = self._ends[k]
-                    k += 1
-                segment = self.segments[k]
-                q[i], v[i], a[i] = segment.at_time(min(tau - begin, segment.duration))
+            # Each sample on the first segment whose end it does not pass.
+            which = np.minimum(np.searchsorted(self._ends, t, side="left"),
+                               len(self.segments) - 1)
+            begins = np.concatenate([[0.0], self._ends[:-1]])
+            for k, segment in enumerate(self.segments):
+                rows = np.flatnonzero(which == k)
+                if not len(rows):
+                    continue
+                local = np.minimum(t[rows] - begins[k], segment.duration)
+                if isinstance(segment, PathSegment):
+                    q[rows], v[rows], a[rows] = segment.at_times(local)
+                    continue
+                for i, tau in zip(rows, local, strict=True):
+                    q[i], v[i], a[i] = segment.at_time(tau)
             for array in (t, q, v, a):
                 array.flags.writeable = False
             self._samples[dt_s] = (t, q, v, a)
@@ -223,53 +231,20 @@ def _beyond(segment, limits: JointLimits, tol_rad: float = 1e-9) -> bool:
                 or np.any(high > limits.position_upper + tol_rad))
 
 
-class PathSegment:
-    """A joint path followed exactly: a C2 cubic spline q(s) through joint waypoints at equal
-    steps of s in [0, 1], timed by one jerk-limited ruckig profile s(t) from rest to rest.
+class JointSpline:
+    """A C2 natural cubic spline q(s) through joint waypoints at equal steps of s in [0, 1],
+    with what timing it needs: its position extrema and largest derivatives. Built once per
+    path; ``PathSegment`` times it for given limits (a re-timing for the tool speed only
+    scales them)."""
 
-    A chain of ruckig segments times each joint on its own between its vias, so between
-    them the arm leaves the line its waypoints lie on: a seated cap's 40° twist through 1°
-    vias strayed 1 mm off its axis (0.1 mm of clearance). On a ``PathSegment`` every joint
-    is on q(s) at every instant; only the spline's own error between waypoints is left.
-
-    The bounds on s follow from the path's largest derivatives D1, D2, D3 (per joint, over
-    the spline's pieces) so that each joint stays within ``limits``: with v = q_s ṡ,
-    a = q_ss ṡ² + q_s s̈ and j = q_sss ṡ³ + 3 q_ss ṡ s̈ + q_s s⃛, take ṡ ≤ v/D1, (a/2D2)^½ and
-    (j/3D3)^⅓; s̈ ≤ a/2D1 and j/(9 D2 ṡ); s⃛ ≤ j/3D1.
-    """
-
-    def __init__(self, waypoints_q, limits: JointLimits):
-        from scipy.interpolate import CubicSpline
-
+    def __init__(self, waypoints_q):
         waypoints_q = np.atleast_2d(np.asarray(waypoints_q, dtype=float))
         if len(waypoints_q) < 2 or not np.all(np.isfinite(waypoints_q)):
             raise PlanningError("a path segment needs two or more finite joint waypoints")
         s = np.linspace(0.0, 1.0, len(waypoints_q))
         self.spline = CubicSpline(s, waypoints_q, axis=0, bc_type="natural")
-        low, high = self._position_extrema()
-        beyond = np.maximum(limits.position_lower - low, high - limits.position_upper)
-        if np.max(beyond) > 1e-9:
-            j = int(np.argmax(beyond))
-            # Waypoints on a joint's bound (IK keeps them within it): the spline through
-            # them overshoots between (joint 7 by 1.7 mrad past -2π in a closed-loop screw).
-            raise PlanningError(f"the path's spline passes joint_{j + 1}'s limit by "
-                                f"{beyond[j] * 1e3:.2f} mrad between its waypoints")
-        d1, d2, d3 = self._largest_derivatives()
-        tiny = 1e-12
-        v = min(np.min(limits.velocity / np.maximum(d1, tiny)),
-                np.min(np.sqrt(limits.acceleration / np.maximum(2 * d2, tiny))),
-                np.min(np.cbrt(limits.jerk / np.maximum(3 * d3, tiny))))
-        a = min(np.min(limits.acceleration / np.maximum(2 * d1, tiny)),
-                np.min(limits.jerk / np.maximum(9 * d2 * v, tiny)))
-        j = np.min(limits.jerk / np.maximum(3 * d1, tiny))
-        self.s_limits = (float(v), float(a), float(j))
-        inp = InputParameter(1)
-        inp.current_position, inp.target_position = [0.0], [1.0]
-        inp.current_velocity = inp.current_acceleration = [0.0]
-        inp.target_velocity = inp.target_acceleration = [0.0]
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
-        self.profile = _calculate(Ruckig(1), inp, 1, "the path's timing")
-        self.duration = float(self.profile.duration)
+        self.position_low, self.position_high = self._position_extrema()
+        self.d1, self.d2, self.d3 = self._largest_derivatives()
 
     def _position_extrema(self):
         """Per joint, the spline's smallest and largest position over s in [0, 1] (at a knot
@@ -305,25 +280,88 @@ class PathSegment:
         vertex = np.where(inside, np.abs(3 * c[0] * x**2 + 2 * c[1] * x + c[2]), 0.0)
         return np.max(np.maximum(ends, vertex), axis=0), d2, d3
 
+
+class PathSegment:
+    """A joint path followed exactly: a ``JointSpline`` q(s) timed by one jerk-limited ruckig
+    profile s(t) from rest to rest.
+
+    A chain of ruckig segments times each joint on its own between its vias, so between
+    them the arm leaves the line its waypoints lie on: a seated cap's 40° twist through 1°
+    vias strayed 1 mm off its axis (0.1 mm of clearance). On a ``PathSegment`` every joint
+    is on q(s) at every instant; only the spline's own error between waypoints is left.
+
+    The bounds on s follow from the path's largest derivatives D1, D2, D3 (per joint, over
+    the spline's pieces) so that each joint stays within ``limits``: with v = q_s ṡ,
+    a = q_ss ṡ² + q_s s̈ and j = q_sss ṡ³ + 3 q_ss ṡ s̈ + q_s s⃛, take ṡ ≤ v/D1, (a/2D2)^½ and
+    (j/3D3)^⅓; s̈ ≤ a/2D1 and j/(9 D2 ṡ); s⃛ ≤ j/3D1.
+    """
+
+    def __init__(self, path, limits: JointLimits):
+        path = path if isinstance(path, JointSpline) else JointSpline(path)
+        self.path, self.spline = path, path.spline
+        beyond = np.maximum(limits.position_lower - path.position_low,
+                            path.position_high - limits.position_upper)
+        if np.max(beyond) > 1e-9:
+            j = int(np.argmax(beyond))
+            # Waypoints on a joint's bound (IK keeps them within it): the spline through
+            # them overshoots between (joint 7 by 1.7 mrad past -2π in a closed-loop screw).
+            raise PlanningError(f"the path's spline passes joint_{j + 1}'s limit by "
+                                f"{beyond[j] * 1e3:.2f} mrad between its waypoints")
+        d1, d2, d3 = path.d1, path.d2, path.d3
+        tiny = 1e-12
+        v = min(np.min(limits.velocity / np.maximum(d1, tiny)),
+                np.min(np.sqrt(limits.acceleration / np.maximum(2 * d2, tiny))),
+                np.min(np.cbrt(limits.jerk / np.maximum(3 * d3, tiny))))
+        a = min(np.min(limits.acceleration / np.maximum(2 * d1, tiny)),
+                np.min(limits.jerk / np.maximum(9 * d2 * v, tiny)))
+        j = np.min(limits.jerk / np.maximum(3 * d1, tiny))
+        self.s_limits = (float(v), float(a), float(j))
+        inp = InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [1.0]
+        inp.current_velocity = inp.current_acceleration = [0.0]
+        inp.target_velocity = inp.target_acceleration = [0.0]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        self.profile = _calculate(Ruckig(1), inp, 1, "the path's timing")
+        self.duration = float(self.profile.duration)
+
     def at_time(self, t_s: float):
         """(q, v, a) at ``t_s`` from the segment's start, like a ruckig trajectory's."""
-        s, sd, sdd = (x[0] for x in self.profile.at_time(min(max(t_s, 0.0), self.duration)))
-        s = min(max(s, 0.0), 1.0)
-        q1, q2 = self.spline(s, 1), self.spline(s, 2)
-        return self.spline(s).tolist(), (q1 * sd).tolist(), (q2 * sd * sd + q1 * sdd).tolist()
+        q, v, a = self.at_times(np.array([t_s]))
+        return q[0].tolist(), v[0].tolist(), a[0].tolist()
+
+    def at_times(self, t_s):
+        """(q, v, a), each (N, 7), at the times ``t_s`` (N,): the spline evaluated once for
+        all of them (``JointTrajectory.sample``; one at a time it cost 25 µs a sample)."""
+        s, sd, sdd = np.array([[x[0] for x in self.profile.at_time(t)]
+                               for t in np.clip(t_s, 0.0, self.duration)]).T.reshape(3, -1)
+        s = np.clip(s, 0.0, 1.0)
+        q, q1, q2 = self.spline(s), self.spline(s, 1), self.spline(s, 2)
+        return q, q1 * sd[:, None], q2 * (sd * sd)[:, None] + q1 * sdd[:, None]
+
+
+class JointPath:
+    """The joint path through ``waypoints_q`` (M, 7), to be followed exactly: one
+    ``JointSpline`` between each pair of ``breaks`` (waypoint indices where it comes to rest:
+    a lid's lift and then its twist; one spline through the corner would bound the whole
+    path's speed by its bend). Built once; ``timed(limits)`` for each set of limits."""
+
+    def __init__(self, waypoints_q, breaks=()):
+        waypoints_q = np.atleast_2d(np.asarray(waypoints_q, dtype=float))
+        cuts = [0, *sorted(k for k in set(breaks) if 0 < k < len(waypoints_q) - 1),
+                len(waypoints_q) - 1]
+        self.pieces = [JointSpline(waypoints_q[a:b + 1])
+                       for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+
+    def timed(self, limits: JointLimits) -> JointTrajectory:
+        """A ``JointTrajectory`` along the path from rest to rest (at rest at each break)."""
+        return JointTrajectory([PathSegment(piece, limits) for piece in self.pieces])
 
 
 def plan_path(waypoints_q, limits: JointLimits, breaks=()) -> JointTrajectory:
     """A ``JointTrajectory`` that follows the joint path through ``waypoints_q`` (M, 7)
     exactly (``PathSegment``), from rest at the first to rest at the last, and at rest at the
-    waypoints whose indices are in ``breaks`` (where the path turns a corner: a lid's lift
-    and then its twist; one spline through the corner would bound the whole path's speed by
-    its bend)."""
-    waypoints_q = np.atleast_2d(np.asarray(waypoints_q, dtype=float))
-    cuts = [0, *sorted(k for k in set(breaks) if 0 < k < len(waypoints_q) - 1),
-            len(waypoints_q) - 1]
-    return JointTrajectory([PathSegment(waypoints_q[a:b + 1], limits)
-                            for a, b in zip(cuts[:-1], cuts[1:], strict=True)])
+    waypoints whose indices are in ``breaks`` (``JointPath``)."""
+    return JointPath(waypoints_q, breaks).timed(limits)
 
 
 def plan_stop(start: JointState, limits: JointLimits) -> JointTrajectory:
