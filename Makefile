@@ -21,7 +21,7 @@ setup: $(STAMP)
 # scoops in the pitcher (README.md says what a run at a given commit did; docs/results/loop/).
 demo: $(STAMP)
 	mkdir -p out
-	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --max-time 90 \
+	$(VENV)/bin/gaze-autonomy simulate --scenario powdered_drink --confirm \
 		--record out/demo.html --out out/demo.json
 
 test: $(STAMP)

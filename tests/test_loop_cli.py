@@ -27,3 +27,28 @@ def test_simulate_refuses_a_bad_threshold_and_an_unknown_activity(tmp_path, caps
     assert cli.main(["simulate", "--scenario", "powdered_drink", "--threshold", "1.5"]) == 2
     assert "not a probability" in capsys.readouterr().err
     assert cli.main(["simulate", "--scenario", "kettle", "--max-time", "1"]) == 2
+
+
+def test_simulate_passes_the_executor_config_and_the_confirm_to_the_run(tmp_path, monkeypatch):
+    import gaze_autonomy.loop.run as run_module
+    from gaze_autonomy.loop.commands import simulate
+
+    seen = {}
+    monkeypatch.setattr(run_module, "run_loop",
+                        lambda *a, executor_config=None, **k: seen.setdefault("c", executor_config))
+    config = tmp_path / "executor.yaml"
+    config.write_text("threshold: 0.7\ndwell_s: 0.5\n")
+    simulate("powdered_drink", executor_config=config, confirm=True)
+    assert (seen["c"].threshold, seen["c"].dwell_s, seen["c"].confirm_required) == (0.7, 0.5, True)
+    seen.clear()
+    simulate("powdered_drink", executor_config=config, threshold=0.55)
+    assert (seen["c"].threshold, seen["c"].confirm_required) == (0.55, False)
+
+
+def test_simulate_refuses_a_bad_executor_config_naming_the_file_and_the_key(tmp_path, capsys):
+    config = tmp_path / "executor.yaml"
+    config.write_text("threshold: 1.5\n")
+    assert cli.main(["simulate", "--scenario", "powdered_drink", "--executor-config",
+                     str(config), "--max-time", "1"]) == 2
+    err = capsys.readouterr().err
+    assert str(config) in err and "threshold" in err and "(0, 1]" in err

@@ -26,16 +26,22 @@ DIAGRAM_ACTIVITY = "powdered_drink"
 
 
 def simulate(activity, trigger="recogniser", seed=0, max_time_s=None, model_dir=None,
-             threshold=None, meshcat=None, progress=None):
-    """One closed-loop run (``loop.run.run_loop``), the executor's threshold optionally
-    changed; returns its LoopOutcome."""
+             threshold=None, meshcat=None, progress=None, executor_config=None,
+             confirm=False):
+    """One closed-loop run (``loop.run.run_loop``) with the executor config at
+    ``executor_config`` (default: the shipped one), its threshold optionally changed and,
+    ``confirm``, every armed pair waiting for the operator's confirm (``confirm_required``,
+    as the batteries' ``executor_confirm.yaml``); returns its LoopOutcome."""
     from gaze_autonomy.autonomy.config import load_executor_config, validate_executor_config
     from gaze_autonomy.loop.run import run_loop
 
-    config = load_executor_config()
+    config = (load_executor_config() if executor_config is None
+              else load_executor_config(Path(executor_config)))
     if threshold is not None:
         config = dataclasses.replace(config, threshold=float(threshold))
         validate_executor_config(config, "--threshold")
+    if confirm:
+        config = dataclasses.replace(config, confirm_required=True)
     return run_loop(activity, trigger, seed, model_dir=model_dir, meshcat=meshcat,
                     max_time_s=max_time_s, progress=progress, executor_config=config)
 
@@ -85,7 +91,7 @@ def _cmd_simulate(args) -> int:
               end="", file=sys.stderr, flush=True)
 
     outcome = simulate(args.scenario, args.trigger, args.seed, args.max_time, args.model,
-                       args.threshold, meshcat, progress)
+                       args.threshold, meshcat, progress, args.executor_config, args.confirm)
     print("", file=sys.stderr)
     print("\n".join(summary_lines(outcome)))
     if args.out:
@@ -181,6 +187,12 @@ def register(subparsers) -> None:
                         "with the dominant hand alone)")
     p.add_argument("--threshold", type=_probability,
                    help="the executor's trigger threshold (executor.yaml's)")
+    p.add_argument("--executor-config", metavar="FILE.yaml",
+                   help="the executor's config (default: the shipped "
+                        "gaze_autonomy/autonomy/config/executor.yaml)")
+    p.add_argument("--confirm", action="store_true",
+                   help="an armed pair waits for the operator's confirm before the arm moves "
+                        "(confirm_required; the batteries' executor_confirm.yaml)")
     p.add_argument("--max-time", type=positive_seconds, default=None,
                    help="simulated seconds before giving up (600)")
     p.add_argument("--meshcat", action="store_true", help="show it live in Drake's Meshcat")
