@@ -1036,3 +1036,21 @@ def test_a_set_down_keeps_its_margin_from_another_objects_last_way_in(cap_lifted
     spots = planner._free_spots(holding, "spray_bottle", where, 0.0)
     assert spots
     assert min(gap(p, yaw) for p, yaw in spots) >= CORRIDOR_MARGIN_M
+
+
+def test_the_seating_check_poses_the_screw_at_the_points_the_screw_is_planned_at(cap_lifted):
+    """A move over the seat is taken only where the insert and the screw after it can be
+    followed (``_seating_reachable``); the check IK'd the screw's 40° twist at 10° points
+    while the screw itself is IK'd every SEATED_TWIST_STEP_RAD, so a check could pass where the
+    screw's finer chain is refused. Its twist is now the screw's own poses."""
+    from gaze_autonomy.autonomy.primitives import SEATED_TWIST_STEP_RAD, UNSCREW_RAD
+
+    planner, lifted = cap_lifted
+    scene = planner.world.posed(lifted)
+    X_WL = scene.X_WO("spray_bottle_cap", lifted.q)
+    poses = planner._seating_poses(lifted, "spray_bottle_cap", "spray_bottle", X_WL)
+    lowered = planner._close_poses(lifted, "spray_bottle_cap", "spray_bottle", X_WL, 0.0, True)
+    screw = planner._close_poses(lifted, "spray_bottle_cap", "spray_bottle", lowered[-1],
+                                 -UNSCREW_RAD, False, SEATED_TWIST_STEP_RAD)
+    assert len(poses) == len(lowered) + len(screw) == len(lowered) + 20
+    np.testing.assert_allclose(np.array(poses[len(lowered):]), np.array(screw), atol=1e-12)

@@ -1811,14 +1811,15 @@ class PrimitivePlanner:
     def _seating_poses(self, snapshot, held, target, X_WL):
         """What seating the lid held at X_WL above its container asks of the arm: the close's
         twist and lowering, or the insert's lowering and then the screw's twist on the seat
-        (whichever the affordance table does with an unseated lid), as poses of the lid."""
+        (whichever the affordance table does with an unseated lid), as poses of the lid, at
+        the points those primitives are IK'd at (the screw's every SEATED_TWIST_STEP_RAD)."""
         names = [r.name for r in self.affordances.subverbs(held, target)
                  if r.when == "held_unseated"]
         if "close" in names:
             return self._close_poses(snapshot, held, target, X_WL, TWIST_RAD, True)
         poses = self._close_poses(snapshot, held, target, X_WL, 0.0, True)
         if "insert" in names and poses:
-            poses += self._twist_poses(poses[-1], -UNSCREW_RAD)
+            poses += self._twist_poses(poses[-1], -UNSCREW_RAD, SEATED_TWIST_STEP_RAD)
         return poses
 
     def _seating_reachable(self, scene, snapshot, held, target, X_WL, q):
