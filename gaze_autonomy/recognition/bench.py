@@ -8,10 +8,11 @@ the network is the bundled model when it is there, else an untrained one of the 
 
 - ``pipeline_step_us_p50`` / ``_p99``: one whole 60 Hz step — ``Simulator.AdvanceTo`` over
   one gaze sample: the playback's outputs, the ray, the gaze object, GOA and GOAS, the
-  features, the LSTM and the filter, i.e. every system's own update event in the diagram.
+  features, the LSTM and the filter, i.e. every system's own update event in the diagram;
+  timed in a run of its own, nothing done between the steps.
 - ``recogniser_step_us_p50`` / ``_p99``: the recogniser's update alone, evaluated on its
-  context in the diagram (``EvalUniquePeriodicDiscreteUpdate``) after each step;
-  ``features_step_us_p50`` / ``_p99`` the same for the FeatureExtractor.
+  context in the diagram (``EvalUniquePeriodicDiscreteUpdate``) after each step of a second
+  run; ``features_step_us_p50`` / ``_p99`` the same for the FeatureExtractor.
 - ``torch_call_us_p50`` / ``_p99``: the plain torch call of the same network on the same
   window, in the same run (the baseline the recogniser's figure is read against).
 - ``train_windows_per_s``: :func:`training.train` throughput, one process, one thread, batch
@@ -71,17 +72,36 @@ def _step_figures(figures: dict, quick: bool) -> None:
     recording, _ = bench_workload(duration_s=20.0 if quick else 60.0)
     trained, which = _trained(FeatureConfig())
     pipe = build_pipeline(recording, None, trained, activity_objects(ACTIVITY))
+    n = len(recording.gaze.t_s) - 1
+    warm = 60  # the first second: caches, oneDNN primitive creation
+
+    # The pipeline alone, as it runs: nothing between its steps. Timed in the same loop as
+    # the figures below, each step followed by a second evaluation of two systems and a
+    # plain torch call, the step took 7-15 % longer (CPU p50 556-602 against 505-521 µs on
+    # this machine, loaded: docs/studies/pipeline_step/), so it has a pass of its own.
+    simulator = Simulator(pipe.diagram)
+    extractor_ctx = pipe.extractor.GetMyContextFromRoot(simulator.get_mutable_context())
+    window_port = pipe.extractor.GetOutputPort("window")
+    step, step_cpu = [], []
+    for k in range(n):
+        c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
+        simulator.AdvanceTo(k * pipe.period_s + pipe.period_s / 2)
+        c1, t1 = time.thread_time_ns(), time.perf_counter_ns()
+        # Only steps with a window run the network: those are the ones that count.
+        if np.isfinite(window_port.Eval(extractor_ctx)).all():
+            step.append((t1 - t0) / 1e3)
+            step_cpu.append((c1 - c0) / 1e3)
+
+    # Each system's update alone, evaluated on its context in the diagram after each step
+    # of a second run, beside the plain torch call of the same network on the same window.
     simulator = Simulator(pipe.diagram)
     root = simulator.get_mutable_context()
     rec_ctx = pipe.recogniser.GetMyContextFromRoot(root)
     ex_ctx = pipe.extractor.GetMyContextFromRoot(root)
-    window_port = pipe.extractor.GetOutputPort("window")
     shape = (1, trained.feature_config.window_steps, trained.feature_config.n_features)
-    n = len(recording.gaze.t_s) - 1
-    step, rec_us, ex_us, torch_us, step_cpu, rec_cpu = [], [], [], [], [], []
+    rec_us, ex_us, torch_us, rec_cpu = [], [], [], []
     model = trained.model.eval()
     for k in range(n):
-        c0, t0 = time.thread_time_ns(), time.perf_counter_ns()
         simulator.AdvanceTo(k * pipe.period_s + pipe.period_s / 2)
         c1, t1 = time.thread_time_ns(), time.perf_counter_ns()
         pipe.recogniser.EvalUniquePeriodicDiscreteUpdate(rec_ctx)
@@ -95,13 +115,9 @@ def _step_figures(figures: dict, quick: bool) -> None:
             with torch.inference_mode():
                 torch.softmax(model(x)[0], dim=-1)
             torch_us.append((time.perf_counter_ns() - t4) / 1e3)
-            # Only steps with a window run the network: those are the ones that count.
-            step.append((t1 - t0) / 1e3)
             rec_us.append((t2 - t1) / 1e3)
             ex_us.append((t3 - t2) / 1e3)
-            step_cpu.append((c1 - c0) / 1e3)
             rec_cpu.append((c2 - c1) / 1e3)
-    warm = 60  # the first second: caches, oneDNN primitive creation
     for name, values in (("pipeline_step", step), ("recogniser_step", rec_us),
                          ("features_step", ex_us), ("torch_call", torch_us),
                          ("pipeline_step_cpu", step_cpu), ("recogniser_step_cpu", rec_cpu)):
