@@ -255,6 +255,19 @@ def test_evaluate_end_to_end_writes_the_report_and_a_rerun_skips_finished_folds(
     assert len(done.skipped) == 4 and not done.ran
     assert {p: p.stat().st_mtime_ns for p in folds} == stamps
 
+    # A sweep's report over the same folder keeps Table 2 and Figure 8 whole: its own plan
+    # (six feature sets, one held-out subject) has two of its folds among the four, and the
+    # report draws on all four (it had rebuilt Table 2 from the sweep's one subject).
+    sweep = evaluate(tiny_corpus, report_dir,
+                     ProtocolConfig(**{**TINY, "protocols": ("ablation",), "sweep_folds": 1}),
+                     run=False, progress=False)
+    assert (sweep["folds_done"], sweep["folds_planned"], sweep["folds_in_report"]) == (2, 6, 4)
+    assert sweep["table2"]["1->1"]["folds"] == ["s01", "s02"]
+    assert set(sweep["ablation"]) == {"HO+GO+GOA+GOAS", "HO+GO"}
+    assert sweep["ablation"]["HO+GO"]["folds"] == ["s01"]
+    assert "2 of 6 planned folds finished; the report draws on all 4" in (
+        report_dir / "report.md").read_text()
+
 
 def test_folds_run_as_ray_tasks_on_a_local_ray(tiny_corpus, feature_cache, tmp_path):
     ray = pytest.importorskip("ray")

@@ -698,8 +698,12 @@ def evaluate(
 ) -> dict:
     """Runs the folds still missing (``run``) and writes the report; returns the report dict.
 
-    While folds run, the report is rewritten when a fold finishes at least ``report_every_s``
-    after the last rewrite (drawing the figures takes seconds), and always at the end.
+    The report holds every finished fold of the whole protocol (every protocol, with these
+    folds, activities, features and windows), not only of the protocols run: a sweep run
+    alone into the results folder left Table 2 and Figure 8 with its two held-out subjects'
+    folds of ten. While folds run, the report is rewritten when a fold finishes at least
+    ``report_every_s`` after the last rewrite (drawing the figures takes seconds), and always
+    at the end.
     """
     from gaze_autonomy.evaluation.report import build_report, write_report
 
@@ -709,6 +713,9 @@ def evaluate(
     if not data:
         raise EvaluationError(f"{data_dir}: no recording@1 folders")
     plan = [spec for _, spec in plan_folds(config, data, where=str(data_dir))]
+    # The whole protocol's folds (a fold's file depends on its training alone, so the run's
+    # folds are among them).
+    whole = [spec for _, spec in plan_folds(replace(config, protocols=PROTOCOLS), data)]
     train, test = _resolved(config)
 
     last_written = [time.monotonic()]
@@ -719,7 +726,8 @@ def evaluate(
 
     def rebuild():
         last_written[0] = time.monotonic()
-        paths = [p for p in (fold_path(report_dir, s, data) for s in plan) if p.is_file()]
+        paths = [p for p in (fold_path(report_dir, s, data) for s in whole) if p.is_file()]
+        ran = {fold_path(report_dir, s, data) for s in plan}
         report = build_report(
             report_dir,
             train,
@@ -734,6 +742,7 @@ def evaluate(
                 sorted({t.subject for t in data if t.activity == train[0]}),
                 config.sweep_folds or config.folds,
             ),
+            done=sum(p in ran for p in paths),
         )
         write_report(report, report_dir)
         return report

@@ -372,11 +372,13 @@ def build_report(
     data_dir: str = "",
     paths: list[Path] | None = None,
     sweep_subjects: list[str] | None = None,
+    done: int | None = None,
 ) -> dict:
     """The report dict from the fold results ``paths`` (default: all under ``report_dir``).
 
     The sweeps (ablation, window) use only the held-out ``sweep_subjects`` (None: all), so
-    each point of a sweep pools the same folds.
+    each point of a sweep pools the same folds. ``done``: how many of the ``planned`` folds
+    are finished (None: every fold read); ``folds_in_report`` counts the folds read.
     """
     pick = set(sweep_subjects) if sweep_subjects is not None else None
     store = FoldStore(report_dir, paths)
@@ -387,8 +389,9 @@ def build_report(
         "generated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "command": command,
         "data": data_dir,
-        "folds_done": len(store.folds),
+        "folds_done": len(store.folds) if done is None else done,
         "folds_planned": planned,
+        "folds_in_report": len(store.folds),
         "mode_filter_steps": MODE_FILTER_STEPS,
         "headline": {
             "train": head_train,
@@ -781,7 +784,10 @@ def markdown(report: dict) -> str:
         "",
         f"Generated {report['generated_utc']} by gaze_autonomy {report['package_version']}"
         f" from `{report['data'] or 'the data'}`; {report['folds_done']} of "
-        f"{report['folds_planned']} planned folds finished.",
+        f"{report['folds_planned']} planned folds finished"
+        + (f"; the report draws on all {report['folds_in_report']} finished folds of the "
+           "protocol in this folder." if report.get("folds_in_report", report["folds_done"])
+           != report["folds_done"] else "."),
         "",
     ]
     if report.get("command"):
