@@ -1048,9 +1048,35 @@ def test_the_seating_check_poses_the_screw_at_the_points_the_screw_is_planned_at
     planner, lifted = cap_lifted
     scene = planner.world.posed(lifted)
     X_WL = scene.X_WO("spray_bottle_cap", lifted.q)
-    poses = planner._seating_poses(lifted, "spray_bottle_cap", "spray_bottle", X_WL)
+    lowering, twist = planner._seating_poses(lifted, "spray_bottle_cap", "spray_bottle", X_WL)
     lowered = planner._close_poses(lifted, "spray_bottle_cap", "spray_bottle", X_WL, 0.0, True)
     screw = planner._close_poses(lifted, "spray_bottle_cap", "spray_bottle", lowered[-1],
                                  -UNSCREW_RAD, False, SEATED_TWIST_STEP_RAD)
-    assert len(poses) == len(lowered) + len(screw) == len(lowered) + 20
-    np.testing.assert_allclose(np.array(poses[len(lowered):]), np.array(screw), atol=1e-12)
+    np.testing.assert_allclose(np.array(lowering), np.array(lowered), atol=1e-12)
+    assert len(twist) == len(screw) == 20
+    np.testing.assert_allclose(np.array(twist), np.array(screw), atol=1e-12)
+
+
+def test_a_lid_goes_over_its_seat_where_the_screw_can_twist_it_without_a_swing(cap_lifted):
+    """The closed loop's cleaning sponge (recogniser, tracker dropout, operator seed 1) held
+    the cap with joint 7 0.07 rad from its -2π bound (tests/data/
+    cleaning_sponge_cap_held_joint7_near_bound.json, the snapshot when "move spray_bottle"
+    fired). The move over the bottle passed its seating check, whose twist swung joints 2, 3
+    and 6 by up to 0.43 rad between 2° points, and the screw after the insert was refused at
+    every try (its chain jumped branch). The move now takes a goal whose twist keeps within
+    SEATED_TWIST_MAX_STEP_RAD, and the insert and the screw both plan from it."""
+    from gaze_autonomy.autonomy.primitives import SEATED_TWIST_MAX_STEP_RAD
+
+    planner, _ = cap_lifted
+    state = _loop_state("cleaning_sponge_cap_held_joint7_near_bound.json")
+    for subverb in ("", "insert", "screw"):
+        verb = "manipulate" if subverb else "move"
+        plan = planner.plan(state, PrimitiveRequest(verb, "spray_bottle", subverb))
+        assert isinstance(plan, Plan), (subverb, plan.reason)
+        if subverb == "screw":  # followed through its 2° points (the spline's knots)
+            spline = plan.stages[0].trajectory.segments[0].spline
+            knots = spline(spline.x)
+            assert len(knots) == 21  # from the insert's end, 20 points
+            assert np.abs(np.diff(knots, axis=0)).max() <= SEATED_TWIST_MAX_STEP_RAD
+        state = planned_outcome(planner.world, state, plan)
+    assert planner._seated(state, "spray_bottle_cap", "spray_bottle")

@@ -112,6 +112,14 @@ PATH_CHECK_STEP_RAD = 0.03
 # it) while the gripper is empty: the wrist spins once in a transit (7.2 rad in the bottle's
 # reach), which the path check sees; holding something, it would swing the object round.
 CHAIN_MAX_STEP_RAD = 1.0
+# The largest joint step between consecutive IK points of a twist on the seat (every
+# SEATED_TWIST_STEP_RAD), and of that twist in a seating check: the scripts' screw and unscrew
+# step at most 0.086 rad. In the closed loop's cleaning sponge (recogniser, tracker dropout,
+# operator seed 1) the cap went over the bottle with joint 7 0.13 rad from its -2π bound:
+# the seating check's 2° points then swung joints 2, 3 and 6 by up to 0.43 rad at a time
+# (within CHAIN_MAX_STEP_RAD, so passed), the screw from the insert found no such way, its
+# chain jumped branch (joint 1 by 3.37 rad), and it was refused 169 times in 430 s.
+SEATED_TWIST_MAX_STEP_RAD = 0.25
 # A carry's lift keeps the held object's pose this far up at least; above, where the pose
 # cannot be kept, within the transit's tolerances (_lift_chain).
 LIFT_STRICT_M = 0.06
@@ -432,10 +440,10 @@ class PrimitivePlanner:
             raise _Refuse(f"no IK solution: {result.reason}")
         return result
 
-    def _ik_chain(self, scene, goals, q_start, q_prev=None):
+    def _ik_chain(self, scene, goals, q_start, q_prev=None, max_step_rad=CHAIN_MAX_STEP_RAD):
         """IK of each goal of a line, each seeded by the last solution (the first by
         ``q_prev``, default ``q_start``), then by ``q_start``; refused where a point can only
-        be reached on another branch (``CHAIN_MAX_STEP_RAD``)."""
+        be reached on another branch (a joint turning more than ``max_step_rad``)."""
         qs = []
         q_prev = np.asarray(q_start if q_prev is None else q_prev, dtype=float)
         for goal in goals:
@@ -444,11 +452,11 @@ class PrimitivePlanner:
             if not scene.held:  # an empty gripper's wrist may unwind a whole turn
                 unwound = self._turns & (np.abs(step - 2 * np.pi) <= CHAIN_MAX_STEP_RAD)
                 step = np.where(unwound, np.abs(step - 2 * np.pi), step)
-            if np.max(step) > CHAIN_MAX_STEP_RAD:
+            if np.max(step) > max_step_rad:
                 j = int(np.argmax(step))
                 raise _Refuse(f"the line cannot be followed: at '{goal.name}' joint {j + 1} "
                               f"turns {step[j]:.2f} rad from the point before (> "
-                              f"{CHAIN_MAX_STEP_RAD} rad: another branch)")
+                              f"{max_step_rad} rad: another branch)")
             q_prev = q
             qs.append(q)
         return qs
@@ -1522,9 +1530,11 @@ class PrimitivePlanner:
 
     def _held_path(self, scene, start, held, poses, label, smooth=True, ignore=(),
                    min_distance_m=CONTACT_CLEARANCE_M, tol_m=0.002,
-                   tol_rad=DEFAULT_ANGLE_TOL_RAD, follow=False, breaks=()):
+                   tol_rad=DEFAULT_ANGLE_TOL_RAD, follow=False, breaks=(),
+                   max_step_rad=CHAIN_MAX_STEP_RAD):
         qs = self._ik_chain(scene, self._pose_goals(label, held, poses, min_distance_m, ignore,
-                                                    tol_m, tol_rad), start.q)
+                                                    tol_m, tol_rad), start.q,
+                            max_step_rad=max_step_rad)
         return self._trajectory(scene, start, qs, smooth=smooth, ignore=ignore, label=label,
                                 follow=follow, breaks=breaks)
 
@@ -1704,7 +1714,8 @@ class PrimitivePlanner:
                                                        "target_W": p_T})
         return stages, post, clearance
 
-    def _seated_path(self, scene, start, held, poses, label, ignore, breaks=()):
+    def _seated_path(self, scene, start, held, poses, label, ignore, breaks=(),
+                     max_step_rad=CHAIN_MAX_STEP_RAD):
         """(trajectory, clearance) of the lid held on or over its container's mouth through
         ``poses``: IK within the seated tolerances (it may touch the container), and the
         joint path through them followed exactly (``JointPath``, at rest at ``breaks``).
@@ -1718,7 +1729,8 @@ class PrimitivePlanner:
         """
         return self._held_path(scene, start, held, poses, label, ignore=ignore,
                                min_distance_m=0.0, tol_m=SEATED_IK_TOL_M,
-                               tol_rad=SEATED_IK_TOL_RAD, follow=True, breaks=breaks)
+                               tol_rad=SEATED_IK_TOL_RAD, follow=True, breaks=breaks,
+                               max_step_rad=max_step_rad)
 
     @staticmethod
     def _twist_count(angle, step=TWIST_STEP_RAD) -> int:
@@ -1751,10 +1763,11 @@ class PrimitivePlanner:
             poses = geo.interpolate_poses(X_WL, X_up, 0.005)
             breaks = [len(poses) - 1]
             poses += self._twist_poses(X_up, twist) if twist else []
-        else:  # twisted on the seat: finer points
+        else:  # twisted on the seat: finer points, and no swing between them
             poses, breaks = self._twist_poses(X_WL, twist, SEATED_TWIST_STEP_RAD), []
-        trajectory, clearance = self._seated_path(scene, start, held, poses, label, ignore,
-                                                  breaks)
+        trajectory, clearance = self._seated_path(
+            scene, start, held, poses, label, ignore, breaks,
+            CHAIN_MAX_STEP_RAD if lift else SEATED_TWIST_MAX_STEP_RAD)
         if lift:
             post = PostCondition("lifted_off", held, target, {"lift_m": LIFT_OFF_M * 0.8})
         else:
@@ -1786,8 +1799,9 @@ class PrimitivePlanner:
         poses = self._close_poses(snapshot, held, target, scene.X_WO(held, snapshot.q), twist,
                                   lower, step)
         breaks = [self._twist_count(twist, step) - 1] if twist and lower else []
-        trajectory, clearance = self._seated_path(scene, start, held, poses, label, ignore,
-                                                  breaks)
+        trajectory, clearance = self._seated_path(
+            scene, start, held, poses, label, ignore, breaks,
+            CHAIN_MAX_STEP_RAD if lower else SEATED_TWIST_MAX_STEP_RAD)
         stages = [self._motion(label, trajectory)]
         if release:
             stages.append(Stage("release", "release", None, GRIPPER_STROKE_M,
@@ -1809,28 +1823,34 @@ class PrimitivePlanner:
         return poses
 
     def _seating_poses(self, snapshot, held, target, X_WL):
-        """What seating the lid held at X_WL above its container asks of the arm: the close's
-        twist and lowering, or the insert's lowering and then the screw's twist on the seat
-        (whichever the affordance table does with an unseated lid), as poses of the lid, at
-        the points those primitives are IK'd at (the screw's every SEATED_TWIST_STEP_RAD)."""
+        """What seating the lid held at X_WL above its container asks of the arm, as poses of
+        the lid at the points those primitives are IK'd at: (the close's twist and lowering,
+        []) or (the insert's lowering, the screw's twist on the seat, every
+        SEATED_TWIST_STEP_RAD), whichever the affordance table does with an unseated lid."""
         names = [r.name for r in self.affordances.subverbs(held, target)
                  if r.when == "held_unseated"]
         if "close" in names:
-            return self._close_poses(snapshot, held, target, X_WL, TWIST_RAD, True)
+            return self._close_poses(snapshot, held, target, X_WL, TWIST_RAD, True), []
         poses = self._close_poses(snapshot, held, target, X_WL, 0.0, True)
         if "insert" in names and poses:
-            poses += self._twist_poses(poses[-1], -UNSCREW_RAD, SEATED_TWIST_STEP_RAD)
-        return poses
+            return poses, self._twist_poses(poses[-1], -UNSCREW_RAD, SEATED_TWIST_STEP_RAD)
+        return poses, []
 
     def _seating_reachable(self, scene, snapshot, held, target, X_WL, q):
         """Whether the arm at ``q``, holding the lid at X_WL above its seat, can follow the
         seating (``_seating_poses``: IK of each pose, each seeded by the last, as the close or
-        insert will; the manipulation itself plans the motion)."""
-        poses = self._seating_poses(snapshot, held, target, X_WL)
+        insert will, and the screw's twist within its SEATED_TWIST_MAX_STEP_RAD; the
+        manipulation itself plans the motion)."""
+        lowering, twist = self._seating_poses(snapshot, held, target, X_WL)
+        ignore = ((held, target),)
         try:
-            self._ik_chain(scene, self._pose_goals(
-                "seating", held, poses, 0.0, ((held, target),), SEATED_IK_TOL_M,
-                SEATED_IK_TOL_RAD), q)
+            qs = self._ik_chain(scene, self._pose_goals(
+                "seating", held, lowering, 0.0, ignore, SEATED_IK_TOL_M, SEATED_IK_TOL_RAD), q)
+            if twist:
+                self._ik_chain(scene, self._pose_goals(
+                    "seated twist", held, twist, 0.0, ignore, SEATED_IK_TOL_M,
+                    SEATED_IK_TOL_RAD), qs[-1] if qs else q,
+                    max_step_rad=SEATED_TWIST_MAX_STEP_RAD)
         except _Refuse:
             return False
         return True
