@@ -272,13 +272,16 @@ def _solve_dls(scene, goal: IkGoal, q_all, arm, seed, lower, upper):
     arm_cols = np.flatnonzero(arm)
     q = q_all.copy()
     q_arm = np.clip(np.asarray(seed, dtype=float), lower, upper)
+    damping = None  # DLS_DAMPING · I, built once (as many rows as the goal's errors)
     for _ in range(DLS_ITERATIONS):
         q[arm] = q_arm
         plant.SetPositions(ctx, q)
         e, J = _pose_errors(scene, goal, arm_cols)
         if np.max(np.abs(e)) < DLS_DONE:
             break
-        step = J.T @ np.linalg.solve(J @ J.T + DLS_DAMPING * np.eye(len(e)), e)
+        if damping is None:
+            damping = DLS_DAMPING * np.eye(len(e))
+        step = J.T @ np.linalg.solve(J @ J.T + damping, e)
         longest = np.max(np.abs(step))
         if longest > DLS_MAX_STEP_RAD:
             step *= DLS_MAX_STEP_RAD / longest
