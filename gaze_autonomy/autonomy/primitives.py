@@ -355,7 +355,9 @@ class PrimitivePlanner:
         self.q_home = np.asarray(world.scenario.q_home_rad, dtype=float)
         self.table_z = float(world.scenario.table.xyz[2])
         self.table_center = np.asarray(world.scenario.table.xyz[:2], dtype=float)
-        self._rng_seed = seed
+        # The perturbation of the last point that ``_seeds`` adds: the same on every call,
+        # drawn once (a generator made at each call cost ~30 µs of its ~90, ~25 calls a plan).
+        self._seed_perturbation = np.random.default_rng(seed).uniform(-0.5, 0.5, 7)
         self._attempts = self._goals = self._solved = 0
         # Clearances IK measured at its solutions, by (scene, q, pairs ignored): a path
         # through them need not ask SceneGraph again (kept for one plan).
@@ -422,8 +424,8 @@ class PrimitivePlanner:
         """IK seeds: the last point, the start, home and a perturbed last point, each once (a
         seed met again is solved again to the same answer: callers often pass the start as
         the last point, or home as both)."""
-        rng = np.random.default_rng(self._rng_seed)
-        seeds = np.vstack([q_prev, q_start, self.q_home, q_prev + rng.uniform(-0.5, 0.5, 7)])
+        q_prev = np.asarray(q_prev, dtype=float)
+        seeds = np.vstack([q_prev, q_start, self.q_home, q_prev + self._seed_perturbation])
         first = [k for k in range(len(seeds))
                  if not any(np.array_equal(seeds[k], seeds[j]) for j in range(k))]
         return seeds[first]
