@@ -77,8 +77,9 @@ def _step_figures(figures: dict, quick: bool) -> None:
 
     # The pipeline alone, as it runs: nothing between its steps. Timed in the same loop as
     # the figures below, each step followed by a second evaluation of two systems and a
-    # plain torch call, the step took 7-15 % longer (CPU p50 556-602 against 505-521 µs on
-    # this machine, loaded: docs/studies/pipeline_step/), so it has a pass of its own.
+    # plain torch call, it measured the step after work the loop does not do (CPU p50
+    # 556-602 against 505-521 µs alone on this machine loaded, 876-966 against 818-902
+    # quiet, where the machine's drift is as large: docs/studies/pipeline_step/).
     simulator = Simulator(pipe.diagram)
     extractor_ctx = pipe.extractor.GetMyContextFromRoot(simulator.get_mutable_context())
     window_port = pipe.extractor.GetOutputPort("window")
