@@ -296,8 +296,7 @@ class PathSegment:
     (j/3D3)^⅓; s̈ ≤ a/2D1 and j/(9 D2 ṡ); s⃛ ≤ j/3D1.
     """
 
-    def __init__(self, path, limits: JointLimits):
-        path = path if isinstance(path, JointSpline) else JointSpline(path)
+    def __init__(self, path: JointSpline, limits: JointLimits):
         self.path, self.spline = path, path.spline
         beyond = np.maximum(limits.position_lower - path.position_low,
                             path.position_high - limits.position_upper)

@@ -713,9 +713,11 @@ def evaluate(
     if not data:
         raise EvaluationError(f"{data_dir}: no recording@1 folders")
     plan = [spec for _, spec in plan_folds(config, data, where=str(data_dir))]
-    # The whole protocol's folds (a fold's file depends on its training alone, so the run's
-    # folds are among them).
-    whole = [spec for _, spec in plan_folds(replace(config, protocols=PROTOCOLS), data)]
+    # The whole protocol's fold files (a fold's file depends on its training alone, so the
+    # run's are among them), and the run's own.
+    whole = [fold_path(report_dir, spec, data)
+             for _, spec in plan_folds(replace(config, protocols=PROTOCOLS), data)]
+    ran = {fold_path(report_dir, spec, data) for spec in plan}
     train, test = _resolved(config)
 
     last_written = [time.monotonic()]
@@ -726,8 +728,7 @@ def evaluate(
 
     def rebuild():
         last_written[0] = time.monotonic()
-        paths = [p for p in (fold_path(report_dir, s, data) for s in whole) if p.is_file()]
-        ran = {fold_path(report_dir, s, data) for s in plan}
+        paths = [p for p in whole if p.is_file()]
         report = build_report(
             report_dir,
             train,
